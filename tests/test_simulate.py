@@ -64,7 +64,7 @@ def test_port_power_balance():
         omega = jnp.asarray(rng.normal(size=9) * 0.3)
         t = float(rng.uniform(0, 10))
         y = (q, vs.mass_matrix(mb, q) @ omega)
-        dy = multibody_vector_field(t, y, (mb, port_forces, mb, 0.0))
+        dy = multibody_vector_field(t, y, (mb, None, port_forces, mb, 0.0))
         _, dT = jax.jvp(energy, (y,), (dy,))
         power = (
             vs.point_velocity(mb, q, omega, 3, [10.0, 0, 0])[0:3] @ jnp.array([2e4, -1e4, 3e4])

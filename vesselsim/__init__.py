@@ -8,6 +8,14 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from .hydro import (  # noqa: E402
+    BoxHull,
+    Environment,
+    Hydrodynamics,
+    SeaState,
+    jonswap,
+    sea_state,
+)
 from .kinematics import (  # noqa: E402
     alpha_transpose,
     beta,
@@ -40,10 +48,28 @@ from .simulate import (  # noqa: E402
     simulate_multibody,
     solve_multibody,
 )
+from .system import (  # noqa: E402
+    JointHold,
+    VesselModel,
+    reference_model,
+    simulate_free_floating,
+    static_equilibrium,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "BoxHull",
+    "Environment",
+    "Hydrodynamics",
+    "JointHold",
+    "SeaState",
+    "VesselModel",
+    "jonswap",
+    "reference_model",
+    "sea_state",
+    "simulate_free_floating",
+    "static_equilibrium",
     "JOINT_KINDS",
     "Link",
     "Multibody",

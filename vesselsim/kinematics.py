@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 
-def skew(a: Float[Array, 3]) -> Float[Array, "3 3"]:
+def skew(a: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """Skew matrix S(a) with S(a) b = a × b."""
     return jnp.array(
         [
@@ -40,18 +40,18 @@ def rot_z(angle) -> Float[Array, "3 3"]:
     return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def rotation(theta: Float[Array, 3]) -> Float[Array, "3 3"]:
+def rotation(theta: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """R(Θ) = Rz(ψ) Ry(θ) Rx(φ), body → inertial (MODEL.md §1, eq. 7)."""
     return rot_z(theta[2]) @ rot_y(theta[1]) @ rot_x(theta[0])
 
 
-def axis_angle(axis: Float[Array, 3], angle) -> Float[Array, "3 3"]:
+def axis_angle(axis: Float[Array, "3"], angle) -> Float[Array, "3 3"]:
     """Rotation by `angle` [rad] about the unit vector `axis` (Rodrigues' formula)."""
     k = skew(axis)
     return jnp.eye(3) + jnp.sin(angle) * k + (1.0 - jnp.cos(angle)) * (k @ k)
 
 
-def euler_rate_matrix(theta: Float[Array, 3]) -> Float[Array, "3 3"]:
+def euler_rate_matrix(theta: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """T_Θ(Θ), with ω_b = T_Θ Θ̇ (MODEL.md §1, eq. 1–6).
 
     ω_b = [φ̇ − ψ̇ sθ, θ̇ cφ + ψ̇ cθ sφ, −θ̇ sφ + ψ̇ cθ cφ].
@@ -67,7 +67,7 @@ def euler_rate_matrix(theta: Float[Array, 3]) -> Float[Array, "3 3"]:
     )
 
 
-def euler_rate_matrix_inv(theta: Float[Array, 3]) -> Float[Array, "3 3"]:
+def euler_rate_matrix_inv(theta: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """T_Θ⁻¹, with Θ̇ = T_Θ⁻¹ ω_b (Fossen's T(Θ)); singular at θ = ±90°."""
     sphi, cphi = jnp.sin(theta[0]), jnp.cos(theta[0])
     cth, tth = jnp.cos(theta[1]), jnp.tan(theta[1])

@@ -30,7 +30,7 @@ class RigidBody(eqx.Module):
     """A rigid body: mass [kg], CG [m] and inertia about the CG [kg·m²], in its own frame."""
 
     mass: Float[Array, ""]
-    cg: Float[Array, 3]
+    cg: Float[Array, "3"]
     inertia: Float[Array, "3 3"]
 
     def __init__(self, mass, cg, inertia, *, name: str = "body"):
@@ -55,8 +55,8 @@ class Link(eqx.Module):
     """
 
     kind: str = eqx.field(static=True)
-    axis: Float[Array, 3]
-    offset: Float[Array, 3]
+    axis: Float[Array, "3"]
+    offset: Float[Array, "3"]
     body: RigidBody
 
     def __init__(self, kind: str, axis, offset, mass, cg, inertia, *, name: str = "link"):
@@ -104,9 +104,9 @@ class Frame(NamedTuple):
     """Pose of link i in vessel body axes, with its joint axis and joint point."""
 
     rotation: Float[Array, "3 3"]  # link axes → vessel body axes
-    origin: Float[Array, 3]  # link-frame origin, vessel body frame [m]
-    axis: Float[Array, 3]  # joint axis e_i, vessel body axes (unit)
-    joint_point: Float[Array, 3]  # a point on the joint axis, vessel body frame [m]
+    origin: Float[Array, "3"]  # link-frame origin, vessel body frame [m]
+    axis: Float[Array, "3"]  # joint axis e_i, vessel body axes (unit)
+    joint_point: Float[Array, "3"]  # a point on the joint axis, vessel body frame [m]
 
 
 def check_coordinates(mb: Multibody, q, name: str = "q") -> Array:
@@ -139,7 +139,7 @@ def _body_pose(frames, body: int):
     return frames[body - 1].rotation, frames[body - 1].origin
 
 
-def _point_jacobian(mb: Multibody, frames, body: int, r: Float[Array, 3]) -> Array:
+def _point_jacobian(mb: Multibody, frames, body: int, r: Float[Array, "3"]) -> Array:
     """J_P for the point at r (vessel body frame) fixed on `body`; shape (6, n)."""
     lin = [jnp.eye(3), -skew(r)]
     ang = [jnp.zeros((3, 3)), jnp.eye(3)]
@@ -162,14 +162,14 @@ def _check_body(mb: Multibody, body: int) -> None:
         raise ValueError(f"body must be an int in [0, {mb.n_joints}], got {body!r}")
 
 
-def point_in_vessel_frame(mb: Multibody, q, body: int, point) -> Float[Array, 3]:
+def point_in_vessel_frame(mb: Multibody, q, body: int, point) -> Float[Array, "3"]:
     """Position [m] in the vessel body frame of `point` (given in `body`'s frame)."""
     _check_body(mb, body)
     rot, origin = _body_pose(link_frames(mb, q), body)
     return origin + rot @ jnp.asarray(point, dtype=float)
 
 
-def point_position(mb: Multibody, q, body: int, point) -> Float[Array, 3]:
+def point_position(mb: Multibody, q, body: int, point) -> Float[Array, "3"]:
     """Inertial (NED) position [m] of `point`, given in the frame of `body`."""
     q = check_coordinates(mb, q)
     r_b = point_in_vessel_frame(mb, q, body, point)
@@ -189,7 +189,7 @@ def point_jacobian(mb: Multibody, q, body: int, point) -> Float[Array, "6 n"]:
     return _point_jacobian(mb, frames, body, origin + rot @ jnp.asarray(point, dtype=float))
 
 
-def point_velocity(mb: Multibody, q, omega, body: int, point) -> Float[Array, 6]:
+def point_velocity(mb: Multibody, q, omega, body: int, point) -> Float[Array, "6"]:
     """Port velocity ν_P = J_P(q) ω of a point on `body`, in vessel body axes."""
     omega = check_coordinates(mb, omega, "omega")
     return point_jacobian(mb, q, body, point) @ omega
@@ -210,7 +210,7 @@ def point_quasi_force(mb: Multibody, q, body: int, point, force=None, torque=Non
     return point_jacobian(mb, q, body, point).T @ wrench
 
 
-def inertial_to_body(q, vector_n: Float[Array, 3]) -> Float[Array, 3]:
+def inertial_to_body(q, vector_n: Float[Array, "3"]) -> Float[Array, "3"]:
     """Rotate an inertial (NED) vector into vessel body axes: Rᵀ(Θ) v_n."""
     return rotation(jnp.asarray(q)[3:6]).T @ vector_n
 

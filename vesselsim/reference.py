@@ -87,3 +87,60 @@ def reference_crane_angles() -> jnp.ndarray:
 
 CRANE_TIP = (JIB_LENGTH, 0.0, 0.0)  # in the jib frame [m]
 CRANE_TIP_BODY = 3
+
+
+# --- Hydrodynamics (MODEL.md §5–8, §12) ------------------------------------------------
+
+ADDED_MASS_FACTORS = (0.05, 0.2, 1.0, 0.3, 1.0, 0.2)  # of m, m, m, I_xx, I_yy, I_zz
+DAMPING_TIME_CONSTANT = 100.0  # s: surge, sway, yaw damping = (mass + added) / 100 s
+DAMPING_RATIOS = (0.20, 0.05, 0.20)  # heave, roll, pitch, of critical
+DRAG_COEFFICIENT = 1.0
+DRIFT_COEFFICIENTS = (0.3, 0.5)  # c_surge, c_sway
+PANELS = (100, 5)  # along x, along y: 1.07 m × 4.4 m
+SEA_HS, SEA_TP, SEA_GAMMA, SEA_COMPONENTS = 1.5, 8.0, 3.0, 50
+SEA_FROM_DEG = 0.0  # waves from the north: they travel towards 180°
+CURRENT = (-0.2, 0.0, 0.0)  # m/s NED: 0.2 m/s flowing south
+
+
+def reference_hull():
+    """The 107 m × 22 m × 10 m box at its design draught T₀ = m / (ρ L B)."""
+    from .hydro.hull import BoxHull
+
+    return BoxHull(HULL_LENGTH, HULL_BEAM, HULL_DEPTH, DESIGN_DRAUGHT)
+
+
+def reference_hydrodynamics():
+    """Added mass, damping, drag, drift and the 100 × 5 bottom panels of MODEL.md §12.
+
+    Heave, roll and pitch damping are fractions of critical, 2ζ sqrt(K (M + A)), with the
+    vessel-alone stiffnesses ρ g A_w, ρ g ∇ GM_T and ρ g ∇ GM_L.
+    """
+    from .hydro.model import Hydrodynamics
+    from .hydro.waves import box_bottom_grid
+
+    hull = reference_hull()
+    vessel = reference_vessel()
+    m = VESSEL_MASS
+    inertia = np.diag(np.asarray(vessel.inertia))
+    rigid = np.array([m, m, m, *inertia])
+    added = rigid * np.array(ADDED_MASS_FACTORS)
+    volume = float(hull.displacement())
+    gm_t, gm_l = (float(x) for x in hull.metacentric_heights(VESSEL_KG))
+    stiffness = (
+        RHO_WATER * GRAVITY * np.array([HULL_LENGTH * HULL_BEAM, volume * gm_t, volume * gm_l])
+    )
+    critical = 2.0 * np.sqrt(stiffness * (rigid + added)[2:5])
+    linear = (rigid + added) / DAMPING_TIME_CONSTANT
+    linear[2:5] = np.array(DAMPING_RATIOS) * critical
+    panels = box_bottom_grid(HULL_LENGTH, HULL_BEAM, DESIGN_DRAUGHT, *PANELS)
+    return Hydrodynamics(
+        hull, panels, added, linear, DRAG_COEFFICIENT, DRIFT_COEFFICIENTS, RHO_WATER, GRAVITY
+    )
+
+
+def reference_sea_state(key, hs=SEA_HS, tp=SEA_TP, from_deg=SEA_FROM_DEG):
+    """JONSWAP Hs 1.5 m, Tp 8 s, γ 3, 50 components, from the north (from_deg 0)."""
+    from .hydro.sea import sea_state
+
+    towards = np.deg2rad((from_deg + 180.0) % 360.0)
+    return sea_state(hs, tp, SEA_GAMMA, SEA_COMPONENTS, towards, key)

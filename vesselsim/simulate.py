@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import _validation as check
 from .kinematics import beta
 from .multibody import (
     Multibody,
@@ -44,13 +45,18 @@ class Trajectory(eqx.Module):
     result: Any  # diffrax.RESULTS
 
 
-def multibody_vector_field(t, y, args):
-    """d(q, p)/dt for diffrax; args = (mb, forces, force_args, g)."""
-    mb, forces, force_args, g = args
-    q, p = y
+def ic_field_inertia(mb: Multibody, added_mass: Array | None) -> Callable[[Array], Array]:
+    """q ↦ B(q) + B_A: the inertia of the IC-field, rigid plus constant added mass (§6)."""
+    if added_mass is None:
+        return lambda q: mass_matrix(mb, q)
+    return lambda q: mass_matrix(mb, q) + added_mass
 
-    def inertia(qq):
-        return mass_matrix(mb, qq)
+
+def multibody_vector_field(t, y, args):
+    """d(q, p)/dt for diffrax; args = (mb, added_mass, forces, force_args, g)."""
+    mb, added_mass, forces, force_args, g = args
+    q, p = y
+    inertia = ic_field_inertia(mb, added_mass)
 
     omega = jnp.linalg.solve(inertia(q), p)
     tau = gravity_quasi_force(mb, q, g)
@@ -68,6 +74,7 @@ def solve_multibody(
     forces: QuasiForce | None = None,
     force_args: Any = None,
     g: Float[Array, ""] | float = 0.0,
+    added_mass: Float[Array, "n n"] | None = None,
     *,
     solver: diffrax.AbstractSolver | None = None,
     rtol: float = 1e-9,
@@ -78,7 +85,8 @@ def solve_multibody(
 ) -> Trajectory:
     """Pure, jittable, differentiable solve from ts[0] to ts[-1], saving at every ts.
 
-    `g` [m/s²] adds the weight of every body (0 for none). Steps are adaptive (rtol, atol)
+    `g` [m/s²] adds the weight of every body (0 for none); `added_mass` (n, n) joins the
+    IC-field, so p = (B + B_A) ω and the kinetic energy includes it. Steps are adaptive (rtol, atol)
     unless a fixed step `dt` [s] is given. No checks on the result unless `throw`;
     `simulate_multibody` is the checked entry point.
     """
@@ -87,7 +95,8 @@ def solve_multibody(
         controller = diffrax.PIDController(rtol=rtol, atol=atol)
     else:
         controller = diffrax.ConstantStepSize()
-    p0 = mass_matrix(mb, q0) @ omega0
+    inertia = ic_field_inertia(mb, added_mass)
+    p0 = inertia(q0) @ omega0
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(multibody_vector_field),
         solver,
@@ -95,14 +104,14 @@ def solve_multibody(
         t1=ts[-1],
         dt0=dt,
         y0=(q0, p0),
-        args=(mb, forces, force_args, jnp.asarray(g, dtype=float)),
+        args=(mb, added_mass, forces, force_args, jnp.asarray(g, dtype=float)),
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller,
         max_steps=max_steps,
         throw=throw,
     )
     q, p = sol.ys
-    omega = jax.vmap(lambda qq, pp: jnp.linalg.solve(mass_matrix(mb, qq), pp))(q, p)
+    omega = jax.vmap(lambda qq, pp: jnp.linalg.solve(inertia(qq), pp))(q, p)
     energy = 0.5 * jnp.sum(omega * p, axis=-1)
     return Trajectory(
         t=sol.ts,
@@ -154,13 +163,15 @@ def simulate_multibody(
     force_args: Any = None,
     *,
     gravity: float = 0.0,
+    added_mass=None,
     **solver_options,
 ) -> Trajectory:
     """Integrate the multibody from (q0, ω0) under `forces`, saving at times `ts` [s].
 
     `forces(t, q, omega, force_args)` returns the quasi-force τ (n,); pass the same
     function object between calls so the compiled solve is reused. `gravity` [m/s²] adds
-    every body's weight through its CG port. Raises SimulationError on a failed or
+    every body's weight through its CG port; `added_mass` (n, n) is a constant inertia
+    added to B(q). Raises SimulationError on a failed or
     diverging solve.
     """
     q0 = check_coordinates(mb, q0, "q0")
@@ -170,8 +181,18 @@ def simulate_multibody(
         raise ValueError(f"ts must be a 1-D array of at least 2 times, got shape {ts.shape}")
     if not np.all(np.diff(np.asarray(ts)) > 0):
         raise ValueError("ts must be strictly increasing")
-    mb, force_args = _canonical((mb, force_args))
+    mb, force_args, added_mass = _canonical((mb, force_args, added_mass))
+    if added_mass is not None:
+        check.check_shape("added_mass", added_mass, (mb.n, mb.n))
     traj = solve_multibody(
-        mb, q0, omega0, ts, forces, force_args, jnp.asarray(gravity, dtype=float), **solver_options
+        mb,
+        q0,
+        omega0,
+        ts,
+        forces,
+        force_args,
+        jnp.asarray(gravity, dtype=float),
+        added_mass,
+        **solver_options,
     )
     return check_trajectory(traj)
