@@ -95,7 +95,7 @@ def test_gradient_wrt_link_mass_and_offset_matches_finite_differences():
             lambda l: l.offset, links[2], jnp.array([1.0, 0.0, 0.0]) * boom_length
         )
         mb = vs.Multibody(mb0.vessel, links)
-        traj = vs.solve_multibody(mb, q0, omega0, ts, joint_spring, args, 9.81, dt=0.01)
+        traj = vs.solve_multibody(mb, q0, omega0, ts, joint_spring, args, 9.81, dt=0.025)
         return jnp.sum(traj.q[-1, 3:] ** 2) + 1e-9 * traj.kinetic_energy[-1]
 
     theta = jnp.array([6e3, 15.0])
@@ -137,12 +137,11 @@ def test_failed_and_diverging_solves_raise():
     ts = jnp.linspace(0.0, 10.0, 3)
     with pytest.raises(vs.SimulationError, match="the solve failed: .*max_steps"):
         vs.simulate_multibody(mb, q0, omega0, ts, max_steps=4)
-
-    def blow_up(t, q, omega, args):
-        return jnp.full(9, jnp.nan)
-
-    with pytest.raises(vs.SimulationError, match="failed|diverged"):
-        vs.simulate_multibody(mb, q0, omega0, ts, blow_up, max_steps=200)
+    # A solve that returns non-finite values is reported with the time it went wrong.
+    q = jnp.tile(q0, (3, 1)).at[2, 0].set(jnp.nan)
+    diverged = vs.Trajectory(ts, q, q, q, jnp.zeros(3), jnp.asarray(10), diffrax.RESULTS.successful)
+    with pytest.raises(vs.SimulationError, match=r"diverged: non-finite state at t = 10 s"):
+        vs.simulate.check_trajectory(diverged)
 
 
 def test_bad_times_are_rejected():

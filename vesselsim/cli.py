@@ -71,6 +71,65 @@ def run_demo(duration: float, out=sys.stdout) -> dict:
     return figures
 
 
+def _writable_dir(path: str):
+    import pathlib
+
+    out = pathlib.Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise UserError(f"--out {path!r} cannot be written: {err.strerror}") from None
+    return out
+
+
+def _print_summary(summary: dict, out=sys.stdout) -> None:
+    for key, value in summary.items():
+        if isinstance(value, list):
+            value = ", ".join(f"{v:.4g}" for v in value)
+        elif isinstance(value, float):
+            value = f"{value:.4g}"
+        print(f"  {key:<28}{value}", file=out)
+
+
+def run_dp_command(kind: str, args) -> dict:
+    """`station-keeping` or `manoeuvre`: simulate, print the summary, write figures + JSON."""
+    import json
+    import time
+
+    from . import analysis, dp_runs
+
+    out = _writable_dir(args.out)
+    start = time.perf_counter()
+    if kind == "station-keeping":
+        run, summary = dp_runs.run_station_keeping(
+            args.duration, args.seed, args.hs, args.tp, args.heading, progress=True
+        )
+    else:
+        run, summary = dp_runs.run_manoeuvre(args.duration, args.seed, progress=True)
+    summary["wall_time_s"] = time.perf_counter() - start
+    summary["steps"] = int(run.num_steps)
+    print(f"vesselsim {kind}: {args.duration:g} s, reference vessel + crane, reference sea")
+    _print_summary(summary)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    for name, fig in [
+        ("fig15_position_heading_roll.png", analysis.figure_positions(run)),
+        ("fig16_velocities.png", analysis.figure_velocities(run)),
+        ("fig17_power_energy.png", analysis.figure_power(run)),
+    ]:
+        fig.savefig(out / name, dpi=110)
+    print(f"  wrote {out}/summary.json and 3 figures")
+    return summary
+
+
+def _nonnegative(name: str, value: float) -> float:
+    if not value >= 0:
+        raise UserError(f"{name} must be >= 0 m, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vesselsim", description="Differentiable simulator of an offshore crane vessel."
@@ -78,6 +137,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="free-floating vessel + crane; prints energy drift")
     demo.add_argument("--duration", type=float, default=60.0, help="simulated time [s]")
+    for name, duration, text in [
+        ("station-keeping", 1000.0, "DP station keeping in the reference sea; figures 15-17"),
+        ("manoeuvre", 2500.0, "the case-study DP manoeuvre; overshoot and settling"),
+    ]:
+        cmd = sub.add_parser(name, help=text)
+        cmd.add_argument("--duration", type=float, default=duration, help="simulated time [s]")
+        cmd.add_argument("--seed", type=int, default=0, help="sea-state seed")
+        cmd.add_argument("--hs", type=float, default=1.5, help="significant wave height [m]")
+        cmd.add_argument("--tp", type=float, default=8.0, help="peak period [s]")
+        cmd.add_argument("--heading", type=float, default=0.0, help="waves from [deg, NED]")
+        cmd.add_argument("--out", default=f"results/{name}", help="output directory")
     return parser
 
 
@@ -86,6 +156,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "demo":
             run_demo(_positive("--duration", args.duration))
+        elif args.command in ("station-keeping", "manoeuvre"):
+            _positive("--duration", args.duration)
+            _nonnegative("--hs", args.hs)
+            _positive("--tp", args.tp)
+            run_dp_command(args.command, args)
     except UserError as err:
         print(f"vesselsim: error: {err}", file=sys.stderr)
         return 2

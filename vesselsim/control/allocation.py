@@ -1,0 +1,167 @@
+"""Thrust allocation: body-frame commands (surge, sway, yaw) to thruster thrusts (MODEL.md §10).
+
+Eq. 81: τ_c = H T_c with H (3, m) built from the layout (§9): for thruster i at r_i with unit
+direction u_i, column i of H is [u_x,i, u_y,i, (r_i × u_i)_z] = [u_x, u_y, x u_y − y u_x].
+Units: τ_c = [X (N), Y (N), N (N·m)] in body axes about the body origin; T_c (m,) [N].
+
+- three thrusters: T_c = H⁻¹ τ_c;
+- more thrusters: T_c = W⁻¹ Hᵀ (H W⁻¹ Hᵀ)⁻¹ τ_c, the minimiser of Σ w_i T_i² with H T = τ_c;
+- with thrust limits |T_i| <= T_max,i: `allocate_saturated`, which clips the thrusters that
+  exceed their limit and re-allocates the remainder among the others (exact), or reweights
+  thrusters near their limits and soft-clips (smooth, for gradients).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .. import _validation as check
+from ..thrusters import ThrusterParams, bollard_point
+from .thrust_control import saturate
+
+REWEIGHT_ORDER = 8  # smooth variant: w grows like (T/T_max)⁸
+CLIP_ORDER = 16  # smooth variant: soft clip within 0.2 % of the identity below 0.8 T_max
+
+
+def allocation_matrix(thrusters: ThrusterParams) -> Float[Array, "3 m"]:
+    """H (3, m): rows surge Σ u_x T, sway Σ u_y T, yaw Σ (r × u)_z T (eq. 81)."""
+    u, r = thrusters.direction, thrusters.position
+    yaw = r[:, 0] * u[:, 1] - r[:, 1] * u[:, 0]
+    return jnp.stack([u[:, 0], u[:, 1], yaw])
+
+
+def _rank(a: np.ndarray) -> int:
+    scale = np.abs(a).max(initial=0.0)
+    return 0 if scale == 0 else int(np.linalg.matrix_rank(a, tol=1e-10 * scale * a.shape[1]))
+
+
+def _rank_problem(matrix: np.ndarray) -> str | None:
+    """Why H (3, m) cannot reach every (surge, sway, yaw), or None when it can."""
+    m = matrix.shape[1]
+    if m < 3:
+        return f"there are only {m} thruster(s) for 3 degrees of freedom (surge, sway, yaw)"
+    if _rank(matrix) == 3:
+        return None
+    forces = _rank(matrix[0:2])
+    if forces == 0:
+        return "no thruster has a horizontal thrust component"
+    if forces == 1:
+        return (
+            "all thrust directions are parallel in the horizontal plane, so surge and sway "
+            "cannot be set independently"
+        )
+    return (
+        "the yaw moment is a fixed combination of the surge and sway forces: every line of "
+        "action passes through one point (zero or common moment arm)"
+    )
+
+
+class ThrustAllocation(eqx.Module):
+    """H (3, m), weights w (m,) > 0 [1/N² up to scale] and thrust limits T_max (m,) > 0 [N].
+
+    Checked at construction (concrete numbers): rank(H) = 3, else allocation is impossible
+    and a ValueError says why.
+    """
+
+    matrix: Float[Array, "3 m"]
+    weights: Float[Array, " m"]
+    t_max: Float[Array, " m"]
+
+    def __init__(self, matrix, weights=None, t_max=None):
+        matrix = jnp.asarray(matrix, dtype=float)
+        if matrix.ndim != 2 or matrix.shape[0] != 3:
+            raise ValueError(f"matrix must have shape (3, m), got {matrix.shape}")
+        m = matrix.shape[1]
+        self.matrix = matrix
+        self.weights = jnp.ones(m) if weights is None else jnp.asarray(weights, dtype=float)
+        self.t_max = jnp.full(m, jnp.inf) if t_max is None else jnp.asarray(t_max, dtype=float)
+        if self.t_max.ndim == 0:
+            self.t_max = jnp.full(m, self.t_max)
+        check.check_shape("weights", self.weights, (m,))
+        check.check_positive("weights", self.weights)
+        check.check_shape("t_max", self.t_max, (m,))
+        check.check_positive("t_max", self.t_max)
+        check.check_finite("matrix", matrix)
+        if check.is_concrete(matrix):
+            problem = _rank_problem(np.asarray(matrix))
+            if problem is not None:
+                raise ValueError(
+                    f"thrust allocation is impossible: H has rank "
+                    f"{_rank(np.asarray(matrix))} < 3 because {problem}"
+                )
+
+    @classmethod
+    def from_thrusters(
+        cls, thrusters: ThrusterParams, weights=None, t_max=None, rho=1025.0
+    ) -> ThrustAllocation:
+        """Allocation for a layout; T_max defaults to each thruster's rated bollard thrust."""
+        if t_max is None:
+            t_max = bollard_point(thrusters, rho).thrust
+        return cls(allocation_matrix(thrusters), weights, t_max)
+
+
+def _weighted_solve(matrix, w_inv, tau):
+    """W⁻¹ Hᵀ (H W⁻¹ Hᵀ)⁺ τ; w_inv = 0 removes a thruster (then a least-squares best effort)."""
+    gram = (matrix * w_inv[None, :]) @ matrix.T
+    y = jnp.linalg.pinv(gram, rtol=1e-10, hermitian=True) @ tau
+    return w_inv * (matrix.T @ y)
+
+
+def allocate(alloc: ThrustAllocation, tau_c: Float[Array, "3"]) -> Float[Array, " m"]:
+    """T_c (m,) [N] with H T_c = τ_c, ignoring thrust limits (eq. 81).
+
+    m = 3: T_c = H⁻¹ τ_c. m > 3: the weighted pseudo-inverse W⁻¹Hᵀ(HW⁻¹Hᵀ)⁻¹ τ_c.
+    """
+    matrix = alloc.matrix
+    if matrix.shape[1] == 3:
+        return jnp.linalg.solve(matrix, tau_c)
+    w_inv = 1.0 / alloc.weights
+    gram = (matrix * w_inv[None, :]) @ matrix.T
+    return w_inv * (matrix.T @ jnp.linalg.solve(gram, tau_c))
+
+
+def allocate_saturated(
+    alloc: ThrustAllocation,
+    tau_c: Float[Array, "3"],
+    *,
+    smooth: bool = False,
+    iterations: int | None = None,
+) -> Float[Array, " m"]:
+    """T_c (m,) [N] with |T_c,i| <= T_max,i, meeting H T_c = τ_c when the limits allow.
+
+    Exact (smooth=False): start from the weighted pseudo-inverse; each iteration fixes
+    every thruster above its limit at ±T_max and re-allocates τ_c − H T_fixed among the
+    free ones. A thruster once fixed stays fixed, so `iterations` (static, default m)
+    bounds the work; when the free thrusters cannot meet the remainder, they give its
+    least-squares best effort, and a final clip guarantees the limits.
+
+    Smooth (smooth=True): `iterations` (default 5) rounds of cumulative reweighting,
+    w_i ← w_i (1 + (T_i/T_max,i)⁸), which moves load off the thrusters near or above their
+    limits (a weight never decreases, so the rounds do not oscillate), then a smooth
+    saturation of order 16 (|T_i| < T_max,i strictly). H T_c = τ_c holds approximately,
+    to within the soft clip (≈ 0.2 % for thrusters below 0.8 T_max).
+    """
+    matrix, weights, t_max = alloc.matrix, alloc.weights, alloc.t_max
+    if smooth:
+        thrust = allocate(alloc, tau_c)
+        for _ in range(5 if iterations is None else iterations):
+            weights = weights * (1.0 + (thrust / t_max) ** REWEIGHT_ORDER)
+            weights = weights / jnp.sum(weights)  # T depends on ratios only: no overflow
+            thrust = _weighted_solve(matrix, 1.0 / weights, tau_c)
+        return saturate(thrust, t_max, smooth=True, order=CLIP_ORDER)
+
+    m = matrix.shape[1]
+    free = jnp.ones(m, dtype=bool)
+    fixed = jnp.zeros(m)
+    thrust = allocate(alloc, tau_c)
+    for _ in range(m if iterations is None else iterations):
+        over = free & (jnp.abs(thrust) > t_max)
+        fixed = jnp.where(over, jnp.sign(thrust) * t_max, fixed)
+        free = free & ~over
+        w_inv = jnp.where(free, 1.0 / weights, 0.0)
+        rest = _weighted_solve(matrix, w_inv, tau_c - matrix @ fixed)
+        thrust = jnp.where(free, rest, fixed)
+    return jnp.clip(thrust, -t_max, t_max)

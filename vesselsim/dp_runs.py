@@ -1,0 +1,75 @@
+"""Ready-made DP runs of the reference vessel: station keeping and the case-study manoeuvre.
+
+Each returns the `ClosedLoopRun` and a summary dict (SI units, degrees where the key says).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .analysis import band_power, station_keeping_summary, step_metrics, wrap
+from .closed_loop import default_dp_controller, simulate_dp
+from .control.reference_filter import case_study_schedule
+from .hydro.model import Environment
+from .reference import CURRENT, SEA_HS, SEA_TP, reference_sea_state
+from .system import reference_model
+
+
+def reference_environment(seed=0, hs=SEA_HS, tp=SEA_TP, from_deg=0.0) -> Environment:
+    """The reference sea (JONSWAP, waves from `from_deg`) and the 0.2 m/s southward current."""
+    return Environment(reference_sea_state(jax.random.key(seed), hs, tp, from_deg), CURRENT)
+
+
+def observer_wave_ratio(run, dt: float, band=(0.1, 0.3), after: float = 200.0) -> list[float]:
+    """Wave-band power of the estimate η̂ over that of the measurement y, for N, E, ψ."""
+    t = np.asarray(run.t)
+    keep = t >= after
+    y = np.asarray(run.signals.measurement)[keep]
+    eta = np.asarray(run.signals.eta_hat)[keep]
+    return [band_power(eta[:, i], dt, band) / band_power(y[:, i], dt, band) for i in range(3)]
+
+
+def run_station_keeping(
+    duration=1000.0, seed=0, hs=SEA_HS, tp=SEA_TP, from_deg=0.0, progress=False
+):
+    """The reference vessel (crane, no load) holding N = 0, E = 0, ψ = −25°."""
+    model = reference_model()
+    env = reference_environment(seed, hs, tp, from_deg)
+    ctrl = default_dp_controller(tp=tp)
+    dt = 0.25
+    ts = jnp.arange(0.0, duration + dt / 2, dt)
+    run = simulate_dp(model, env, ctrl, ts, progress=progress)
+    summary = station_keeping_summary(run, ctrl.start)
+    summary["observer_wave_band_ratio"] = observer_wave_ratio(run, dt)
+    return run, summary
+
+
+def run_manoeuvre(duration=2500.0, seed=0, progress=False):
+    """The case-study manoeuvre of MODEL.md §13: +80 m N, +20 m E, heading −25° → +25°."""
+    model = reference_model()
+    env = reference_environment(seed)
+    ctrl = default_dp_controller(schedule=case_study_schedule())
+    dt = 0.5
+    ts = jnp.arange(0.0, duration + dt / 2, dt)
+    run = simulate_dp(model, env, ctrl, ts, progress=progress)
+    t = np.asarray(run.t)
+    q = np.asarray(run.state.q)
+    steps = {
+        "north": (0, 80.0, 100.0, 0.5),
+        "east": (1, 20.0, 1100.0, 0.5),
+        "heading": (5, np.deg2rad(25.0), 1600.0, np.deg2rad(0.5)),
+    }
+    summary = {}
+    for name, (i, target, start, tol) in steps.items():
+        end = {"north": 1100.0, "east": 1600.0, "heading": duration}[name]
+        keep = t < end
+        x = q[keep, i] if name != "heading" else wrap(q[keep, i])
+        overshoot, settling = step_metrics(t[keep], x, target, start, tol)
+        scale = np.rad2deg(1.0) if name == "heading" else 1.0
+        unit = "deg" if name == "heading" else "m"
+        summary[f"{name}_overshoot_{unit}"] = overshoot * scale
+        summary[f"{name}_settling_s"] = settling
+    summary["energy_kwh"] = float(np.asarray(run.state.energy)[-1]) / 3.6e6
+    return run, summary
