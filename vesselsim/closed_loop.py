@@ -380,6 +380,7 @@ def _join(runs: list[ClosedLoopRun]) -> ClosedLoopRun:
     """One run from consecutive chunks (each later chunk repeats its first time)."""
     if len(runs) == 1:
         return runs[0]
+
     def join(*xs):
         return jnp.concatenate([xs[0]] + [x[1:] for x in xs[1:]])
 
