@@ -122,6 +122,15 @@ def test_sea_state_discretisation():
     assert 4 * np.sqrt(m0) == pytest.approx(1.5, rel=0.02)
 
 
+def test_reference_discretisation_keeps_m0_for_every_seed():
+    """N = 50 (the reference sea): Σ ζ²/2 = Hs²/16 within 2 % whatever the random ω_i."""
+    seas = jax.vmap(lambda k: make_sea(1.5, 8.0, 3.0, 50, np.pi, k))(
+        jax.random.split(jax.random.PRNGKey(1), 64)
+    )
+    m0 = 0.5 * np.sum(np.asarray(seas.amplitude) ** 2, axis=1)
+    assert np.all(np.abs(m0 / (1.5**2 / 16) - 1) < 0.02), (m0.min(), m0.max())
+
+
 def test_sea_state_keys_and_vmap():
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
     batch = jax.jit(jax.vmap(lambda k: sea_state(1.5, 8.0, 3.0, 50, np.pi, k)))(keys)

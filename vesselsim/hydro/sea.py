@@ -83,6 +83,9 @@ def _check_omega_range(omega_min, omega_max) -> None:
             )
 
 
+_BIN_QUADRATURE = 8  # Gauss–Legendre points per frequency bin
+
+
 def sea_state(
     hs: ArrayLike,
     tp: ArrayLike,
@@ -99,8 +102,11 @@ def sea_state(
 
     [omega_min, omega_max] is cut into `n_components` bins of equal width Δω; ω_i is drawn
     uniformly inside bin i, because equally spaced frequencies would make the sea repeat
-    every 2π/Δω (about a minute). Phases ε_i ~ U[0, 2π), amplitudes ζ_i = √(2 S(ω_i) Δω),
-    wave numbers k_i = ω_i²/g (deep water).
+    every 2π/Δω (about a minute). Phases ε_i ~ U[0, 2π), wave numbers k_i = ω_i²/g (deep
+    water). Amplitudes carry the energy of their whole bin, ζ_i = √(2 ∫_bin S dω) (Gauss–
+    Legendre in each bin): with S(ω_i) Δω instead, a random ω_i on the narrow JONSWAP peak
+    makes m₀ = Σ ζ_i²/2 wander by ±20 % between seeds at N = 50; this way m₀ is the
+    spectrum's integral over the band for every seed.
 
     Args:
         hs: significant wave height [m], >= 0.
@@ -130,9 +136,11 @@ def sea_state(
     lower = omega_min + d_omega * jnp.arange(n, dtype=float)
     omega = lower + d_omega * jax.random.uniform(key_omega, (n,), dtype=float)
     phase = 2.0 * jnp.pi * jax.random.uniform(key_phase, (n,), dtype=float)
-    # ζ = Hs √(2 S₁ Δω) rather than √(2 S Δω): finite d/dHs at Hs = 0; and a guarded root
+    # ζ = Hs √(2 ∫S₁) rather than √(2 ∫S): finite d/dHs at Hs = 0; and a guarded root
     # because S₁ underflows to 0 far below the peak.
-    power = 2.0 * jonswap_shape(omega, tp, gamma) * d_omega
+    nodes, weights = np.polynomial.legendre.leggauss(_BIN_QUADRATURE)
+    points = lower[:, None] + 0.5 * d_omega * (1.0 + jnp.asarray(nodes))[None, :]
+    power = 2.0 * (jonswap_shape(points, tp, gamma) @ jnp.asarray(weights)) * 0.5 * d_omega
     positive = power > 0.0
     root = jnp.where(positive, jnp.sqrt(jnp.where(positive, power, 1.0)), 0.0)
     return SeaState(
