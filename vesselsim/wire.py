@@ -1,0 +1,461 @@
+"""Lumped-mass crane wire with a payload on its end (MODEL.md §11, eq. 88–98).
+
+The wire of length L_w is cut into N_e elements of rest length L_e = L_w / N_e. Node 0 is
+the crane tip: its position and velocity are inputs (inertial NED axes, from the crane-tip
+port). Nodes 1..N_e carry 3-D positions and velocities in inertial NED axes (z down, the
+calm free surface at z = 0, water at z > 0); node N_e also carries the payload.
+
+Per element i (from node i−1 to node i), with d_i = x_i − x_(i−1), l_i = |d_i|, u_i = d_i/l_i:
+
+    A = π D_w² / 4,  m_e = ρ_wire A L_e,  k_w = E A / L_e,  c_w = 2 ζ sqrt(k_w m_e)
+    δ_i = l_i − L_e,  δ̇_i = u_iᵀ (ẋ_i − ẋ_(i−1))
+    T_i = (k_w δ_i + c_w δ̇_i) · H(δ_i)                       (exact: tension only)
+    T_i = k_w w softplus(δ_i / w) + c_w δ̇_i σ(δ_i / w)       (smooth, w = 1 mm)
+
+The element pulls node i−1 with +T_i u_i and node i with −T_i u_i. The exact law does not
+clamp T_i ≥ 0 while taut: a fast-shortening taut element may push by its damping term, which
+keeps the damping strictly dissipative (power c_w δ̇² H(δ) ≥ 0). The smooth law equals the
+exact one to < 1e-15 relative for δ > 0.04 m (the static stretch of the reference wire), and
+has continuous derivatives of every order for gradients through a slack wire.
+
+Mass lumping: node i < N_e holds half of each adjacent element (m_e, lumped length L_e);
+node N_e holds half an element (L_e / 2) plus the payload. The other half of element 1 sits
+on the crane tip and belongs to the crane model (here it is neither integrated nor in
+`top_force`: 0.06 % of the reference top tension).
+
+Hydrodynamics on each node, scaled by a smooth wet fraction s(z) = ½ (1 + tanh(2 z / 0.5 m))
+(s ≈ 0.12 at z = −0.25 m, 0.88 at z = +0.25 m):
+- Morison drag relative to the uniform current V_c, split along the local wire tangent t
+  (central difference x_(i+1) − x_(i−1), or the last element at the end node):
+  ½ ρ D_w ℓ_i (C_dn |v_n| v_n + C_dt |v_t| v_t), v = V_c − ẋ_i, ℓ_i the lumped length;
+  the payload adds ½ ρ C_D A_p |v| v.
+- Added mass ρ A ℓ_i C_a (+ ρ V_p C_a,p on the payload node), isotropic on the node
+  (the paper's per-axis factors, eq. 96–97, are an approximation of the same thing).
+- Buoyancy −ρ g (A ℓ_i + V_p) along z; weight m g along z in air and water.
+
+`attached` ∈ [0, 1] scales every force on the wire nodes and the top force: 0 is "no load"
+(the nodes then coast and the crane feels nothing), so loaded and unloaded cases share one
+vmap batch.
+
+Ports and power: `top_force` is the force of element 1 on node 0 (the crane tip), inertial
+axes [N]. With the drag off and in air, d/dt (kinetic + elastic + gravitational energy of
+nodes 1..N_e) = −top_forceᵀ ẋ_0 − Σ c_w δ̇² H(δ): the crane does work −Fᵀ ẋ_0 on the wire.
+
+Stiffness: the axial modes are at sqrt(k_w / m_e) ≈ 450 rad/s and, over-damped (ζ = 2),
+give real eigenvalues of −10³ to −10⁴ s⁻¹. Integrate with an implicit or IMEX solver
+(`wire_derivative(..., part="stiff")` is the implicit part: elastic + damping forces, and
+ẋ = v; `part="nonstiff"` the rest: gravity, buoyancy, drag).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from . import _validation as check
+from .kinematics import safe_norm
+
+# Width of the smooth air–water transition of a node [m] (10 % to 90 % wet over ±0.27 m).
+SURFACE_WIDTH = 0.5
+# Smoothing length of the smooth slack law [m]: 40× below the reference static stretch per
+# element (0.04 m), so the taut wire is unchanged, yet slack is C^∞.
+SLACK_WIDTH = 1e-3
+# Two nodes closer than this [m] have no defined direction; the unit vector is set to 0.
+_L_MIN = 1e-12
+
+
+def _scalar(name: str, value) -> Float[Array, ""]:
+    arr = jnp.asarray(value, dtype=float)
+    check.check_shape(name, arr, ())
+    check.check_finite(name, arr)
+    return arr
+
+
+class PayloadParams(eqx.Module):
+    """Payload lumped on the last wire node; every number is a scalar array leaf.
+
+    mass: dry mass [kg] (>= 0). volume: displaced volume [m³] (buoyancy, added mass).
+    drag_area: projected area A_p [m²]. drag_coefficient: C_D [-].
+    added_mass_coefficient: C_a,p [-], added mass ρ V_p C_a,p when submerged.
+    """
+
+    mass: Float[Array, ""]
+    volume: Float[Array, ""]
+    drag_area: Float[Array, ""]
+    drag_coefficient: Float[Array, ""]
+    added_mass_coefficient: Float[Array, ""]
+
+    def __init__(self, mass, volume, drag_area, drag_coefficient, added_mass_coefficient):
+        self.mass = _scalar("mass", mass)
+        self.volume = _scalar("volume", volume)
+        self.drag_area = _scalar("drag_area", drag_area)
+        self.drag_coefficient = _scalar("drag_coefficient", drag_coefficient)
+        self.added_mass_coefficient = _scalar("added_mass_coefficient", added_mass_coefficient)
+        check.check_nonnegative("payload mass", self.mass)
+        check.check_nonnegative("payload volume", self.volume)
+        check.check_nonnegative("payload drag_area", self.drag_area)
+        check.check_nonnegative("payload drag_coefficient", self.drag_coefficient)
+        check.check_nonnegative("payload added_mass_coefficient", self.added_mass_coefficient)
+
+
+class WireParams(eqx.Module):
+    """Wire, payload and attachment; every number is a scalar array leaf (vmap-able).
+
+    length: unstretched wire length L_w [m] (> 0). diameter: D_w [m] (> 0).
+    density: ρ_wire [kg/m³] (> 0). youngs_modulus: E [Pa] (> 0).
+    damping_ratio: ζ [-] (>= 0), c_w = 2 ζ sqrt(k_w m_e).
+    drag_normal, drag_tangential: Morison C_dn, C_dt [-]. added_mass_coefficient: C_a [-].
+    payload: `PayloadParams`. attached: in [0, 1], 1 = wire and payload loaded, 0 = no load.
+    n_elements: N_e >= 1 (static: it fixes the state shape (N_e, 3)).
+    """
+
+    length: Float[Array, ""]
+    diameter: Float[Array, ""]
+    density: Float[Array, ""]
+    youngs_modulus: Float[Array, ""]
+    damping_ratio: Float[Array, ""]
+    drag_normal: Float[Array, ""]
+    drag_tangential: Float[Array, ""]
+    added_mass_coefficient: Float[Array, ""]
+    payload: PayloadParams
+    attached: Float[Array, ""]
+    n_elements: int = eqx.field(static=True)
+
+    def __init__(
+        self,
+        length,
+        diameter,
+        density,
+        youngs_modulus,
+        damping_ratio,
+        drag_normal,
+        drag_tangential,
+        added_mass_coefficient,
+        payload: PayloadParams,
+        attached=1.0,
+        n_elements: int = 5,
+    ):
+        if isinstance(n_elements, bool) or int(n_elements) != n_elements or n_elements < 1:
+            raise ValueError(f"n_elements must be an integer >= 1, got {n_elements!r}")
+        if not isinstance(payload, PayloadParams):
+            raise ValueError(f"payload must be a PayloadParams, got {type(payload).__name__}")
+        self.n_elements = int(n_elements)
+        self.length = _scalar("length", length)
+        self.diameter = _scalar("diameter", diameter)
+        self.density = _scalar("density", density)
+        self.youngs_modulus = _scalar("youngs_modulus", youngs_modulus)
+        self.damping_ratio = _scalar("damping_ratio", damping_ratio)
+        self.drag_normal = _scalar("drag_normal", drag_normal)
+        self.drag_tangential = _scalar("drag_tangential", drag_tangential)
+        self.added_mass_coefficient = _scalar("added_mass_coefficient", added_mass_coefficient)
+        self.payload = payload
+        self.attached = _scalar("attached", attached)
+        check.check_positive("length", self.length)
+        check.check_positive("diameter", self.diameter)
+        check.check_positive("density", self.density)
+        check.check_positive("youngs_modulus", self.youngs_modulus)
+        check.check_nonnegative("damping_ratio", self.damping_ratio)
+        check.check_nonnegative("drag_normal", self.drag_normal)
+        check.check_nonnegative("drag_tangential", self.drag_tangential)
+        check.check_nonnegative("added_mass_coefficient", self.added_mass_coefficient)
+        check.check_in_range("attached", self.attached, 0.0, 1.0)
+
+    @property
+    def area(self) -> Float[Array, ""]:
+        """Steel cross-section A_w = π D_w² / 4 [m²]."""
+        return jnp.pi * self.diameter**2 / 4.0
+
+    @property
+    def element_length(self) -> Float[Array, ""]:
+        """Rest length of one element L_e = L_w / N_e [m]."""
+        return self.length / self.n_elements
+
+    @property
+    def element_mass(self) -> Float[Array, ""]:
+        """m_e = ρ_wire A_w L_e [kg]."""
+        return self.density * self.area * self.element_length
+
+    @property
+    def element_stiffness(self) -> Float[Array, ""]:
+        """k_w = E A_w / L_e [N/m]."""
+        return self.youngs_modulus * self.area / self.element_length
+
+    @property
+    def element_damping(self) -> Float[Array, ""]:
+        """c_w = 2 ζ sqrt(k_w m_e) [N·s/m]."""
+        return 2.0 * self.damping_ratio * jnp.sqrt(self.element_stiffness * self.element_mass)
+
+
+def reference_wire(n_elements: int = 5, attached=1.0) -> WireParams:
+    """The reference wire and payload of MODEL.md §12.
+
+    D_w 0.05 m, L_w 40 m, steel 7850 kg/m³, E 1e11 Pa, ζ 2; C_dn 1.2, C_dt 0.05, C_a 1.0;
+    payload 100 t of steel (V = 100e3 / 7850 = 12.74 m³), A_p 5.5 m², C_D 1.0, C_a 0.7.
+    """
+    payload = PayloadParams(
+        mass=100e3,
+        volume=100e3 / 7850.0,
+        drag_area=5.5,
+        drag_coefficient=1.0,
+        added_mass_coefficient=0.7,
+    )
+    return WireParams(
+        length=40.0,
+        diameter=0.05,
+        density=7850.0,
+        youngs_modulus=1e11,
+        damping_ratio=2.0,
+        drag_normal=1.2,
+        drag_tangential=0.05,
+        added_mass_coefficient=1.0,
+        payload=payload,
+        attached=attached,
+        n_elements=n_elements,
+    )
+
+
+def wet_fraction(z) -> Float[Array, "..."]:
+    """Smooth submerged fraction of a node at depth z [m] (NED, z > 0 in water): 0 → 1."""
+    return 0.5 * (1.0 + jnp.tanh(2.0 * z / SURFACE_WIDTH))
+
+
+def _unit(d: Float[Array, "n 3"]) -> tuple[Float[Array, " n"], Float[Array, "n 3"]]:
+    """Lengths and unit vectors of the rows of d; the unit vector is 0 for a zero row."""
+    length = safe_norm(d)
+    safe = jnp.where(length > _L_MIN, length, 1.0)
+    return length, jnp.where((length > _L_MIN)[:, None], d / safe[:, None], 0.0)
+
+
+def _elements(params: WireParams, pos, vel, top_pos, top_vel, smooth: bool):
+    """Element unit vectors (N_e, 3), elongations, elongation rates and tensions (N_e,)."""
+    nodes = jnp.concatenate([top_pos[None, :], pos], axis=0)
+    nvel = jnp.concatenate([top_vel[None, :], vel], axis=0)
+    length, u = _unit(nodes[1:] - nodes[:-1])
+    delta = length - params.element_length
+    delta_dot = jnp.sum(u * (nvel[1:] - nvel[:-1]), axis=-1)
+    k, c = params.element_stiffness, params.element_damping
+    if smooth:
+        x = delta / SLACK_WIDTH
+        tension = k * SLACK_WIDTH * jax.nn.softplus(x) + c * delta_dot * jax.nn.sigmoid(x)
+    else:
+        taut = delta > 0.0
+        tension = jnp.where(taut, k * delta + c * delta_dot, 0.0)
+    return u, delta, delta_dot, tension
+
+
+def element_tensions(
+    params: WireParams,
+    pos: Float[Array, "n 3"],
+    vel: Float[Array, "n 3"],
+    top_pos: Float[Array, "3"],
+    top_vel: Float[Array, "3"],
+    *,
+    smooth: bool = False,
+) -> Float[Array, " n"]:
+    """Tension T_i [N] of elements 1..N_e (element 1 at the crane tip), scaled by `attached`."""
+    _, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, smooth)
+    return params.attached * tension
+
+
+def top_force(
+    params: WireParams,
+    pos: Float[Array, "n 3"],
+    vel: Float[Array, "n 3"],
+    top_pos: Float[Array, "3"],
+    top_vel: Float[Array, "3"],
+    *,
+    smooth: bool = False,
+) -> Float[Array, "3"]:
+    """Force [N] of element 1 ON node 0 (the crane tip), inertial NED axes: +T_1 u_1.
+
+    For a hanging load this points down (+z). It is what the tip port applies to the crane.
+    """
+    u, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, smooth)
+    return params.attached * tension[0] * u[0]
+
+
+def _node_properties(params: WireParams, pos, rho):
+    """Lumped length ℓ (n,), dry mass (n,), displaced volume (n,), wet fraction (n,)."""
+    n = params.n_elements
+    half_end = jnp.ones(n).at[-1].set(0.5)
+    ell = params.element_length * half_end
+    is_end = jnp.zeros(n).at[-1].set(1.0)
+    p = params.payload
+    dry_mass = params.element_mass * half_end + p.mass * is_end
+    volume = params.area * ell + p.volume * is_end
+    wet = wet_fraction(pos[:, 2])
+    added = wet * rho * (params.area * ell * params.added_mass_coefficient)
+    added = added + wet * rho * p.volume * p.added_mass_coefficient * is_end
+    return ell, dry_mass, volume, wet, dry_mass + added
+
+
+def wire_derivative(
+    params: WireParams,
+    pos: Float[Array, "n 3"],
+    vel: Float[Array, "n 3"],
+    top_pos: Float[Array, "3"],
+    top_vel: Float[Array, "3"],
+    current: Float[Array, "3"],
+    rho=1025.0,
+    g=9.81,
+    *,
+    smooth: bool = False,
+    part: str = "all",
+) -> tuple[Float[Array, "n 3"], Float[Array, "n 3"]]:
+    """(ẋ, ẍ) of nodes 1..N_e, each (N_e, 3), inertial NED [m/s, m/s²] (§11, eq. 88–98).
+
+    pos, vel: node positions [m] and velocities [m/s]; top_pos, top_vel: the crane tip
+    (node 0). current: uniform current velocity [m/s], NED. rho: water density [kg/m³];
+    g: gravity [m/s²]. smooth (static): smooth slack law (for gradients).
+    part (static): "all"; "stiff" = (v, elastic and damping forces / mass), the implicit
+    part of an IMEX split; "nonstiff" = (0, gravity, buoyancy and drag / mass). The two
+    parts sum to "all". The node inertia includes added mass when submerged.
+    """
+    if part not in ("all", "stiff", "nonstiff"):
+        raise ValueError(f"part must be 'all', 'stiff' or 'nonstiff', got {part!r}")
+    _, _, _, _, mass = _node_properties(params, pos, rho)
+    force = jnp.zeros_like(pos)
+    if part in ("all", "stiff"):
+        force = force + _elastic_forces(params, pos, vel, top_pos, top_vel, smooth)
+    if part in ("all", "nonstiff"):
+        force = force + _external_forces(params, pos, vel, top_pos, current, rho, g)
+    acc = params.attached * force / mass[:, None]
+    d_pos = vel if part in ("all", "stiff") else jnp.zeros_like(vel)
+    return d_pos, acc
+
+
+def _elastic_forces(params, pos, vel, top_pos, top_vel, smooth):
+    u, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, smooth)
+    pull = tension[:, None] * u  # element i on node i−1; −pull on node i
+    return -pull + jnp.concatenate([pull[1:], jnp.zeros((1, 3))], axis=0)
+
+
+def _external_forces(params, pos, vel, top_pos, current, rho, g):
+    ell, dry_mass, volume, wet, _ = _node_properties(params, pos, rho)
+    nodes = jnp.concatenate([top_pos[None, :], pos], axis=0)
+    # Local wire direction: central difference inside, the last element at the end node.
+    tangent = jnp.concatenate([nodes[2:] - nodes[:-2], nodes[-1:] - nodes[-2:-1]], axis=0)
+    _, t = _unit(tangent)
+    v_rel = current[None, :] - vel
+    v_t = jnp.sum(v_rel * t, axis=-1, keepdims=True) * t
+    v_n = v_rel - v_t
+    q = 0.5 * rho * params.diameter * ell
+    drag = q[:, None] * (
+        params.drag_normal * safe_norm(v_n)[:, None] * v_n
+        + params.drag_tangential * safe_norm(v_t)[:, None] * v_t
+    )
+    p = params.payload
+    payload_drag = 0.5 * rho * p.drag_coefficient * p.drag_area * safe_norm(v_rel[-1]) * v_rel[-1]
+    drag = drag.at[-1].add(payload_drag)
+    down = jnp.array([0.0, 0.0, 1.0])
+    gravity = (g * (dry_mass - wet * rho * volume))[:, None] * down[None, :]
+    return wet[:, None] * drag + gravity
+
+
+def wire_energy(
+    params: WireParams,
+    pos: Float[Array, "n 3"],
+    vel: Float[Array, "n 3"],
+    top_pos: Float[Array, "3"],
+    g=9.81,
+) -> Float[Array, ""]:
+    """Kinetic + elastic + gravitational energy [J] of nodes 1..N_e, valid in air.
+
+    Gravitational energy −m g z (NED z down) about z = 0; elastic ½ k_w max(δ, 0)² (exact
+    law). Scaled by `attached` like the forces. Buoyancy and added mass are left out, so this
+    is the conserved quantity of `wire_derivative` only while every node is in air.
+    """
+    _, dry_mass, _, _, _ = _node_properties(params, pos, 0.0)
+    _, delta, _, _ = _elements(params, pos, vel, top_pos, jnp.zeros(3), False)
+    kinetic = 0.5 * jnp.sum(dry_mass * jnp.sum(vel * vel, axis=-1))
+    elastic = 0.5 * params.element_stiffness * jnp.sum(jnp.maximum(delta, 0.0) ** 2)
+    potential = -g * jnp.sum(dry_mass * pos[:, 2])
+    return params.attached * (kinetic + elastic + potential)
+
+
+def dissipation_rate(
+    params: WireParams,
+    pos: Float[Array, "n 3"],
+    vel: Float[Array, "n 3"],
+    top_pos: Float[Array, "3"],
+    top_vel: Float[Array, "3"],
+) -> Float[Array, ""]:
+    """Power [W] dissipated by the element damping, Σ c_w δ̇² H(δ) >= 0 (exact law)."""
+    _, delta, delta_dot, _ = _elements(params, pos, vel, top_pos, top_vel, False)
+    power = jnp.where(delta > 0.0, params.element_damping * delta_dot**2, 0.0)
+    return params.attached * jnp.sum(power)
+
+
+def hanging_initial_state(
+    params: WireParams,
+    top_pos: Float[Array, "3"],
+    rho=1025.0,
+    g=9.81,
+    *,
+    iterations: int = 4,
+) -> tuple[Float[Array, "n 3"], Float[Array, "n 3"]]:
+    """Static straight vertical wire below `top_pos`, at rest: (pos, vel), each (N_e, 3).
+
+    Element i carries the net weight of nodes i..N_e (weight minus buoyancy at each node's
+    depth), T_i = Σ_(j>=i) (m_j − s_j ρ V_j) g, and is stretched by δ_i = T_i / k_w (exact
+    law, no slack: a net-buoyant load would float up and this state is not static). The
+    wet fractions depend on the stretched positions, so the positions are iterated
+    (`iterations` fixed-point passes; the stretch is centimetres, so the wet fractions barely
+    move: the default 4 passes match a Newton solve of the statics of the reference wire to
+    < 1e-8 m, tests/test_wire.py). With `attached` = 0 the wire hangs unstretched.
+    """
+    top_pos = jnp.asarray(top_pos, dtype=float)
+    check.check_shape("top_pos", top_pos, (3,))
+    n = params.n_elements
+    down = jnp.array([0.0, 0.0, 1.0])
+    steps = jnp.arange(1, n + 1, dtype=float) * params.element_length
+    pos = top_pos[None, :] + steps[:, None] * down[None, :]
+    for _ in range(iterations):
+        _, dry_mass, volume, wet, _ = _node_properties(params, pos, rho)
+        net = g * (dry_mass - wet * rho * volume)
+        tension = params.attached * jnp.cumsum(net[::-1])[::-1]
+        lengths = params.element_length + tension / params.element_stiffness
+        pos = top_pos[None, :] + jnp.cumsum(lengths)[:, None] * down[None, :]
+    return pos, jnp.zeros_like(pos)
+
+
+def check_wire_state(
+    params: WireParams,
+    pos: Float[Array, "n 3"],
+    vel: Float[Array, "n 3"],
+    top_pos: Float[Array, "3"],
+    *,
+    max_stretch: float = 2.0,
+) -> None:
+    """Raise ValueError if an initial wire state does not fit the crane tip or the wire.
+
+    Checks shapes (N_e, 3), finiteness, and that the first node lies within
+    `max_stretch` × L_e of the crane tip and each element is shorter than that (a wire
+    state from another configuration would start with a huge tension). Skips tracers.
+    """
+    n = params.n_elements
+    check.check_shape("pos", pos, (n, 3))
+    check.check_shape("vel", vel, (n, 3))
+    check.check_shape("top_pos", top_pos, (3,))
+    for name, value in (("pos", pos), ("vel", vel), ("top_pos", top_pos)):
+        check.check_finite(name, value)
+    if not check.is_concrete((params, pos, top_pos)):
+        return
+    nodes = np.concatenate([np.asarray(top_pos, float)[None, :], np.asarray(pos, float)])
+    lengths = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    limit = max_stretch * float(params.element_length)
+    if lengths[0] > limit:
+        raise ValueError(
+            f"pos[0] is {lengths[0]:.4g} m from the crane tip top_pos={nodes[0].tolist()}, "
+            f"more than {max_stretch} × element length = {limit:.4g} m: the wire state does "
+            "not belong to this crane tip"
+        )
+    bad = np.flatnonzero(lengths > limit)
+    if bad.size:
+        raise ValueError(
+            f"wire elements {(bad + 1).tolist()} are longer than {max_stretch} × element "
+            f"length = {limit:.4g} m: lengths {lengths.tolist()}"
+        )
