@@ -43,6 +43,7 @@ from .control.thrust_control import (
     ThrustControlGains,
     default_thrust_gains,
     thrust_controller_derivative,
+    torque_limit,
 )
 from .hydro.model import Environment, hydro_quasi_force
 from .kinematics import beta, rotation
@@ -191,7 +192,7 @@ def closed_loop_rhs(t, state: ClosedLoopState, args) -> tuple[ClosedLoopState, S
         tp, state.shaft_speed, state.duct_speed, q_motor, u_t, hydro.rho
     )
     power = shaft_power(q_motor, state.shaft_speed)
-    limit = tp.p_max / jnp.maximum(jnp.abs(state.shaft_speed), tp.p_max / ctrl.thrust_gains.q_max)
+    limit = torque_limit(state.shaft_speed, tp.p_max, ctrl.thrust_gains.q_max, smooth=ctrl.smooth)
     saturated = _smooth_flag(jnp.abs(q_motor) - 0.999 * limit, ctrl.smooth)
 
     # The rigid IC-field with every force through its port.
