@@ -1,6 +1,19 @@
-"""Strict numerics for every test: float64 and no implicit rank promotion."""
+"""Strict numerics for every test: float64 and no implicit rank promotion.
+
+Compiled solves go to a persistent cache shared with the notebooks' kernels (they inherit
+VESSELSIM_CACHE_DIR), so a notebook that runs a solve a test already compiled skips it.
+"""
+
+import os
+import tempfile
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+os.environ.setdefault("VESSELSIM_CACHE_DIR", tempfile.mkdtemp(prefix="vesselsim-jax-cache-"))
+
+from vesselsim.cli import enable_compilation_cache  # noqa: E402
+
+enable_compilation_cache()

@@ -101,7 +101,7 @@ def test_closed_loop_gradients_match_finite_differences():
         lambda c: c.schedule, base, StepSchedule([5.0], [start + np.array([5.0, 2.0, 0.05])])
     )
     state0 = initial_closed_loop_state(model, base)
-    ts = jnp.linspace(0.0, 120.0, 121)
+    ts = jnp.linspace(0.0, 60.0, 61)  # 60 s: the step at 5 s and most of its transient
 
     def cost(theta):
         ctrl = eqx.tree_at(

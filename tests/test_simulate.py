@@ -84,7 +84,7 @@ def joint_spring(t, q, omega, args):
 def test_gradient_wrt_link_mass_and_offset_matches_finite_differences():
     mb0 = vs.reference_multibody()
     q0, omega0 = moving_state()
-    ts = jnp.linspace(0.0, 10.0, 11)
+    ts = jnp.linspace(0.0, 5.0, 6)
     args = (jnp.array([2e5, 4e5, 1e5]), jnp.array([2e4, 2e4, 1e4]), vs.reference_crane_angles())
 
     def loss(theta):

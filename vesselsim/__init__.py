@@ -8,6 +8,8 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from .case_study import CaseStudyResult, run_case_study  # noqa: E402
+from .crane_wire import CraneController, default_crane_controller  # noqa: E402
 from .hydro import (  # noqa: E402
     BoxHull,
     Environment,
@@ -59,6 +61,10 @@ from .system import (  # noqa: E402
 __version__ = "0.1.0"
 
 __all__ = [
+    "CaseStudyResult",
+    "CraneController",
+    "default_crane_controller",
+    "run_case_study",
     "BoxHull",
     "Environment",
     "Hydrodynamics",

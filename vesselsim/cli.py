@@ -1,7 +1,8 @@
 """The `vesselsim` command.
 
-`vesselsim demo` integrates the reference vessel + crane with no external forces (no
-hydrodynamics yet) and prints how well energy and momentum are kept.
+`vesselsim case-study` is the main job: the DP manoeuvre of MODEL.md §13, loaded and
+unloaded, with every output of the paper's Fig. 15–21. `vesselsim demo` integrates the
+bare vessel + crane with no forces and prints how well energy and momentum are kept.
 """
 
 from __future__ import annotations
@@ -124,6 +125,52 @@ def run_dp_command(kind: str, args) -> dict:
     return summary
 
 
+def enable_compilation_cache() -> str:
+    """Keep compiled solves on disk so that a second run in a new process skips compiling.
+
+    The directory is $VESSELSIM_CACHE_DIR, else ~/.cache/vesselsim/jax.
+    """
+    import os
+    import pathlib
+
+    import jax
+
+    path = os.environ.get("VESSELSIM_CACHE_DIR") or str(
+        pathlib.Path.home() / ".cache" / "vesselsim" / "jax"
+    )
+    jax.config.update("jax_compilation_cache_dir", path)
+    # Our solves take tens of seconds to compile; tiny helper kernels are not worth a file.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return path
+
+
+def run_case_study_command(args) -> dict:
+    """`case-study`: run, print the summary table, write results.nc, summary.json, figures
+    and report.md to --out."""
+    from . import case_study, case_study_io
+
+    out = _writable_dir(args.out)
+    cases = list(case_study.CASES) if args.case == "both" else [args.case]
+    enable_compilation_cache()
+    print(
+        f"vesselsim case-study: {', '.join(cases)}; {args.duration:g} s; Hs {args.hs:g} m, "
+        f"Tp {args.tp:g} s, waves from {args.heading:g}°, seed {args.seed}"
+    )
+    result = case_study.run_case_study(
+        cases, args.duration, args.seed, args.hs, args.tp, args.heading, progress=True
+    )
+    paths = case_study_io.write_results(result, out)
+    print(case_study_io.format_summary_table(result.summary))
+    info = result.info
+    print(
+        f"  wall {info['wall_time_s']:.1f} s, compile ≈ {info['compile_time_s']:.1f} s, "
+        f"real-time factor {info['real_time_factor']:.2f} (simulated s per wall s, all cases), "
+        f"jax {info['jax_version']} on {info['backend']}"
+    )
+    print(f"  wrote {len(paths)} files to {out}/ (results.nc, summary.json, report.md, figures)")
+    return result.summary
+
+
 def _nonnegative(name: str, value: float) -> float:
     if not value >= 0:
         raise UserError(f"{name} must be >= 0 m, got {value}")
@@ -135,6 +182,22 @@ def build_parser() -> argparse.ArgumentParser:
         prog="vesselsim", description="Differentiable simulator of an offshore crane vessel."
     )
     sub = parser.add_subparsers(dest="command", required=True)
+    case = sub.add_parser(
+        "case-study",
+        help="the paper's case study: DP manoeuvre loaded and unloaded, Fig. 15-21",
+        description="The DP manoeuvre of MODEL.md §13 (80 m north, 20 m east, heading "
+        "-25° to +25°) for the loaded and unloaded crane vessel in the reference sea and "
+        "current. Writes results.nc, summary.json, report.md and figures to --out.",
+    )
+    case.add_argument(
+        "--case", default="both", help="loaded, unloaded or both (default: both, one batch)"
+    )
+    case.add_argument("--duration", type=float, default=3000.0, help="simulated time [s]")
+    case.add_argument("--seed", type=int, default=0, help="sea-state seed (wave phases)")
+    case.add_argument("--hs", type=float, default=1.5, help="significant wave height [m]")
+    case.add_argument("--tp", type=float, default=8.0, help="peak period [s]")
+    case.add_argument("--heading", type=float, default=0.0, help="waves from [deg, compass]")
+    case.add_argument("--out", default="results/case-study", help="output directory")
     demo = sub.add_parser("demo", help="free-floating vessel + crane; prints energy drift")
     demo.add_argument("--duration", type=float, default=60.0, help="simulated time [s]")
     for name, duration, text in [
@@ -154,7 +217,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "demo":
+        if args.command == "case-study":
+            if args.case not in ("loaded", "unloaded", "both"):
+                raise UserError(f"--case must be loaded, unloaded or both, got {args.case!r}")
+            _positive("--duration", args.duration)
+            _nonnegative("--hs", args.hs)
+            _positive("--tp", args.tp)
+            run_case_study_command(args)
+        elif args.command == "demo":
             run_demo(_positive("--duration", args.duration))
         elif args.command in ("station-keeping", "manoeuvre"):
             _positive("--duration", args.duration)

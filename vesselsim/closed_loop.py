@@ -6,7 +6,15 @@ and the commanded τ_c; the DP PID works on the reference model's (x_d, ẋ_d) a
 observer's (η̂, ν̂), never on the true states; allocation turns τ_c into thrust commands;
 each thruster's PI sets its motor torque; the thruster model gives the thrust, which
 loads the vessel through its port, and its inflow sees the vessel's motion through
-that same port.
+that same port. The crane drives (computed torque + PI on a rate-limited reference) act
+on the joints, and the wire hangs from the crane tip port (`crane_wire.py`).
+
+Stiffness and the IMEX split: with a wire, the element forces (and the tip force they put on
+the multibody) are stiff, with real eigenvalues down to −10⁴ s⁻¹; everything else (waves,
+thrusters, controllers) is not. `closed_loop_stiff_field` is that stiff part and
+`closed_loop_vector_field(..., part="explicit")` the rest; an IMEX solver (KenCarp3/4/5)
+takes the first implicitly and the second explicitly (`solve_closed_loop` picks this by
+default when the model has a wire; benchmarks/bench_full_model.py measures the choice).
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 from jaxtyping import Array, Float
 
 from .control.allocation import ThrustAllocation, allocate_saturated
@@ -45,11 +54,23 @@ from .control.thrust_control import (
     thrust_controller_derivative,
     torque_limit,
 )
+from .crane_wire import (
+    CraneController,
+    CraneState,
+    WireState,
+    crane_drive,
+    crane_initial_state,
+    default_crane_controller,
+    tip_port,
+    tip_quasi_force,
+    wire_initial_state,
+    wire_tip_coupling,
+)
 from .hydro.model import Environment, hydro_quasi_force
 from .kinematics import beta, rotation
 from .multibody import gravity_quasi_force, momentum_rate
 from .simulate import SimulationError, _canonical, ic_field_inertia
-from .system import JointHold, VesselModel, default_joint_hold, joint_hold_force, static_equilibrium
+from .system import JointHold, VesselModel, joint_hold_force, static_equilibrium
 from .thrusters import (
     ThrusterParams,
     reference_thrusters,
@@ -59,6 +80,7 @@ from .thrusters import (
     thruster_forces,
     thruster_state_derivative,
 )
+from .wire import element_tensions, top_force
 
 
 class DPController(eqx.Module):
@@ -128,6 +150,8 @@ class ClosedLoopState(eqx.Module):
     observer: ObserverState
     energy: Float[Array, ""]  # ∫ Σ |P_i| dt [J]
     saturated_time: Float[Array, " m"]  # time each thruster spent at its torque limit [s]
+    crane: CraneState | None = None  # crane reference model and PI integral (k,)
+    wire: WireState | None = None  # wire nodes 1..N_e (N_e, 3), NED
 
 
 class Signals(eqx.Module):
@@ -145,15 +169,85 @@ class Signals(eqx.Module):
     motor_torque: Array  # Q_m (m,)
     power: Array  # P = Q_m ω_p (m,)
     saturated: Array  # 1 where Q_m is at its limit (m,)
+    crane_reference: Array | None = None  # q_cd (k,) [rad]
+    crane_torque: Array | None = None  # drive torques τ_c (k,) [N·m], feed-forward included
+    tip_position: Array | None = None  # crane tip, NED (3,) [m]
+    tip_force: Array | None = None  # force of the wire on the tip, NED (3,) [N]
+    tension: Array | None = None  # element tensions T_1..T_N_e (N_e,) [N]
 
 
 def _smooth_flag(x, smooth):
     return jax.nn.sigmoid(50.0 * x) if smooth else jnp.where(x > 0, 1.0, 0.0)
 
 
-def closed_loop_rhs(t, state: ClosedLoopState, args) -> tuple[ClosedLoopState, Signals]:
-    """(d state/dt, signals); args = (model, env, controller, hold, noise)."""
-    model, env, ctrl, hold, noise = args
+def _feedforward(crane) -> Array | float:
+    """The crane drives' load feed-forward share (0 without a `CraneController`)."""
+    return crane.load_feedforward if isinstance(crane, CraneController) else 0.0
+
+
+def _wire(args, state, omega, part: str):
+    """The wire on the tip port: quasi-force (n,) and d(wire)/dt for `part`."""
+    model, env, ctrl, crane, _ = args
+    tau, d_wire, _ = wire_tip_coupling(
+        model.wire,
+        model.multibody,
+        model.tip,
+        state.q,
+        omega,
+        state.wire,
+        env.current,
+        model.hydro.rho,
+        model.hydro.g,
+        load_feedforward=_feedforward(crane),
+        smooth=ctrl.smooth,
+        part=part,
+    )
+    return tau, d_wire
+
+
+def _crane_and_wire(t, state, args, omega, part):
+    """Crane drive and wire quasi-forces (n,) and their state derivatives and signals."""
+    model, env, _, crane, _ = args
+    mb, hydro = model.multibody, model.hydro
+    tau = jnp.zeros(mb.n)
+    d_crane = None
+    extra = {}
+    if isinstance(crane, CraneController):
+        tau_drive, d_crane, ref = crane_drive(crane, mb, state.q, omega, state.crane, hydro.g)
+        tau = tau + tau_drive
+        extra["crane_reference"] = ref.x
+        extra["crane_torque"] = tau_drive[6:]
+    elif isinstance(crane, JointHold):
+        tau = tau + joint_hold_force(mb, crane, state.q, omega, hydro.g)
+    d_wire = None
+    if model.wire is not None:
+        feedforward = _feedforward(crane)
+        tau_wire, d_wire = _wire(args, state, omega, "all" if part == "all" else "nonstiff")
+        tau = tau + tau_wire
+        top_pos, top_vel = tip_port(mb, model.tip, state.q, omega)
+        w = state.wire
+        force = top_force(model.wire, w.pos, w.vel, top_pos, top_vel, smooth=args[2].smooth)
+        extra["tip_position"] = top_pos
+        extra["tip_force"] = force
+        extra["tension"] = element_tensions(
+            model.wire, w.pos, w.vel, top_pos, top_vel, smooth=args[2].smooth
+        )
+        if "crane_torque" in extra:
+            # What the drives deliver includes the load feed-forward.
+            load = tip_quasi_force(mb, model.tip, state.q, force)[6:]
+            extra["crane_torque"] = extra["crane_torque"] - feedforward * load
+    return tau, d_crane, d_wire, extra
+
+
+def closed_loop_rhs(
+    t, state: ClosedLoopState, args, part: str = "all"
+) -> tuple[ClosedLoopState, Signals]:
+    """(d state/dt, signals); args = (model, env, controller, crane, noise).
+
+    crane: a `CraneController` (eq. 99 + 110), a `JointHold`, or None (free joints).
+    part (static): "all", or "explicit" = all but `closed_loop_stiff_field`.
+    """
+    model, env, ctrl, _, noise = args
     mb, hydro = model.multibody, model.hydro
     n = mb.n
     inertia = ic_field_inertia(mb, hydro.added_mass_matrix(n))
@@ -198,8 +292,8 @@ def closed_loop_rhs(t, state: ClosedLoopState, args) -> tuple[ClosedLoopState, S
     # The rigid IC-field with every force through its port.
     tau = gravity_quasi_force(mb, q, hydro.g) + hydro_quasi_force(t, q, omega, (hydro, env))
     tau = tau.at[0:6].add(thrust_to_body_wrench(tp, thrust))
-    if hold is not None:
-        tau = tau + joint_hold_force(mb, hold, q, omega, hydro.g)
+    tau_crane, d_crane, d_wire, extra = _crane_and_wire(t, state, args, omega, part)
+    tau = tau + tau_crane
     d_q = beta(q) @ omega
     d_p = momentum_rate(inertia, q, omega) + tau
 
@@ -214,6 +308,8 @@ def closed_loop_rhs(t, state: ClosedLoopState, args) -> tuple[ClosedLoopState, S
         observer=d_observer,
         energy=jnp.sum(jnp.sqrt(power**2 + 1.0)) if ctrl.smooth else jnp.sum(jnp.abs(power)),
         saturated_time=saturated,
+        crane=d_crane,
+        wire=d_wire,
     )
     signals = Signals(
         omega=omega,
@@ -228,17 +324,47 @@ def closed_loop_rhs(t, state: ClosedLoopState, args) -> tuple[ClosedLoopState, S
         motor_torque=q_motor,
         power=power,
         saturated=saturated,
+        **extra,
     )
     return d_state, signals
 
 
-def closed_loop_vector_field(t, state, args):
-    """diffrax vector field of the DP closed loop."""
-    return closed_loop_rhs(t, state, args)[0]
+def closed_loop_vector_field(t, state, args, part: str = "all"):
+    """diffrax vector field of the DP closed loop (`part` as in `closed_loop_rhs`)."""
+    return closed_loop_rhs(t, state, args, part)[0]
 
 
-def initial_closed_loop_state(model: VesselModel, ctrl: DPController, q0=None) -> ClosedLoopState:
-    """At rest at `q0` (default: hydrostatic equilibrium at the controller's start pose)."""
+def closed_loop_explicit_field(t, state, args):
+    """The non-stiff part: everything but `closed_loop_stiff_field`."""
+    return closed_loop_rhs(t, state, args, "explicit")[0]
+
+
+def closed_loop_stiff_field(t, state, args):
+    """The stiff part of the IMEX split: the wire element forces on the nodes (with ẋ = v)
+    and on the crane tip, with the drives' load feed-forward. Zero for every other state."""
+    mb, hydro = args[0].multibody, args[0].hydro
+    inertia = ic_field_inertia(mb, hydro.added_mass_matrix(mb.n))
+    omega = jnp.linalg.solve(inertia(state.q), state.p)
+    tau, d_wire = _wire(args, state, omega, "stiff")
+    zeros = jax.tree_util.tree_map(jnp.zeros_like, state)
+    return eqx.tree_at(lambda s: (s.p, s.wire), zeros, (tau, d_wire))
+
+
+def initial_closed_loop_state(
+    model: VesselModel,
+    ctrl: DPController,
+    q0=None,
+    crane: CraneController | JointHold | None = None,
+    wire_state: WireState | None = None,
+) -> ClosedLoopState:
+    """At rest at `q0` (default: hydrostatic equilibrium at the controller's start pose).
+
+    A wire starts hanging at rest below the tip (or at `wire_state`, checked against the
+    tip: ValueError if it does not belong there). A `CraneController` starts with its
+    reference on the initial joint angles and its integral holding the static joint load
+    its model does not know (the vessel's heel, the load share not fed forward), so the
+    loop starts in equilibrium.
+    """
     if q0 is None:
         guess = jnp.zeros(model.n).at[jnp.array([0, 1, 5])].set(ctrl.start)
         if model.multibody.n_joints == 3:
@@ -247,8 +373,26 @@ def initial_closed_loop_state(model: VesselModel, ctrl: DPController, q0=None) -
             guess = guess.at[6:].set(reference_crane_angles())
         q0 = static_equilibrium(model, guess)
     q0 = jnp.asarray(q0, dtype=float)
+    mb, hydro = model.multibody, model.hydro
     m = ctrl.thrusters.position.shape[0]
     eta0 = jnp.stack([q0[0], q0[1], q0[5]])
+    wire = None
+    if model.wire is not None:
+        wire = wire_initial_state(model.wire, mb, model.tip, q0, hydro.rho, hydro.g, wire_state)
+    crane_state = None
+    if isinstance(crane, CraneController):
+        crane_state = crane_initial_state(q0[6:])
+        zero = jnp.zeros(mb.n)
+        tau_model, _, _ = crane_drive(crane, mb, q0, zero, crane_state, hydro.g)
+        need = -gravity_quasi_force(mb, q0, hydro.g)[6:]
+        if wire is not None:
+            top_pos, top_vel = tip_port(mb, model.tip, q0, zero)
+            force = top_force(model.wire, wire.pos, wire.vel, top_pos, top_vel)
+            load = tip_quasi_force(mb, model.tip, q0, force)[6:]
+            need = need - (1.0 - crane.load_feedforward) * load
+        ki = crane.gains.ki
+        integral = jnp.where(ki > 0, (tau_model[6:] - need) / jnp.where(ki > 0, ki, 1.0), 0.0)
+        crane_state = CraneState(crane_state.reference, integral)
     return ClosedLoopState(
         q=q0,
         p=jnp.zeros(model.n),
@@ -260,6 +404,8 @@ def initial_closed_loop_state(model: VesselModel, ctrl: DPController, q0=None) -
         observer=observer_initial_state(eta0),
         energy=jnp.zeros(()),
         saturated_time=jnp.zeros(m),
+        crane=crane_state,
+        wire=wire,
     )
 
 
@@ -273,6 +419,32 @@ class ClosedLoopRun(eqx.Module):
     result: Any
 
 
+IMEX_SOLVERS = (diffrax.KenCarp3, diffrax.KenCarp4, diffrax.KenCarp5, diffrax.Sil3)
+
+
+def default_solver(model: VesselModel) -> diffrax.AbstractSolver:
+    """Tsit5 without a wire; with one, KenCarp4 IMEX with a Newton root finder.
+
+    Newton (a fresh Jacobian per iteration) rather than diffrax's default chord method:
+    the stiff wire Jacobian changes with the element directions, and the chord iteration
+    stalled and forced tiny steps in benchmarks/bench_wire_solvers.py.
+    """
+    if model.wire is None:
+        return diffrax.Tsit5()
+    return diffrax.KenCarp4(root_finder=diffrax.with_stepsize_controller_tols(optx.Newton)())
+
+
+def closed_loop_terms(solver: diffrax.AbstractSolver, model: VesselModel):
+    """The diffrax terms for `solver`: (explicit, stiff) for an IMEX solver, else one term."""
+    if isinstance(solver, IMEX_SOLVERS):
+        if model.wire is None:
+            raise ValueError(f"{type(solver).__name__} is an IMEX solver: it needs a wire model")
+        return diffrax.MultiTerm(
+            diffrax.ODETerm(closed_loop_explicit_field), diffrax.ODETerm(closed_loop_stiff_field)
+        )
+    return diffrax.ODETerm(closed_loop_vector_field)
+
+
 @eqx.filter_jit
 def solve_closed_loop(
     model: VesselModel,
@@ -280,7 +452,7 @@ def solve_closed_loop(
     ctrl: DPController,
     state0: ClosedLoopState,
     ts: Float[Array, " T"],
-    hold: JointHold | None = None,
+    crane: CraneController | JointHold | None = None,
     noise: diffrax.LinearInterpolation | None = None,
     *,
     solver: diffrax.AbstractSolver | None = None,
@@ -289,14 +461,18 @@ def solve_closed_loop(
     dt: float | None = None,
     max_steps: int = 2_000_000,
 ) -> ClosedLoopRun:
-    """Pure, jittable, differentiable closed-loop solve saving at `ts` [s]."""
-    solver = diffrax.Tsit5() if solver is None else solver
+    """Pure, jittable, differentiable closed-loop solve saving at `ts` [s].
+
+    solver: default `default_solver(model)`; an IMEX solver gets the split
+    (`closed_loop_terms`). dt: a fixed step [s] instead of the adaptive PID controller.
+    """
+    solver = default_solver(model) if solver is None else solver
     controller = (
         diffrax.PIDController(rtol=rtol, atol=atol) if dt is None else diffrax.ConstantStepSize()
     )
-    args = (model, env, ctrl, hold, noise)
+    args = (model, env, ctrl, crane, noise)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(closed_loop_vector_field),
+        closed_loop_terms(solver, model),
         solver,
         t0=ts[0],
         t1=ts[-1],
@@ -318,26 +494,36 @@ def simulate_dp(
     ctrl: DPController,
     ts,
     q0=None,
-    hold: JointHold | None = None,
+    crane: CraneController | JointHold | None | str = "default",
     noise=None,
     progress: bool = False,
+    wire_state: WireState | None = None,
     **solver_options,
 ) -> ClosedLoopRun:
     """Simulate the DP closed loop, saving at `ts` [s]; raises SimulationError on failure.
 
-    With `progress`, the solve runs in equal chunks of `ts` (one compilation) and a
-    progress bar shows simulated time.
-
-    The crane joints are held at their initial angles (`default_joint_hold`) unless a
-    `hold` is given. `noise` is an optional `measurement_noise(...)` interpolation.
+    crane: "default" = `default_crane_controller` at the initial joint angles (eq. 99 +
+    110 with load feed-forward); or a `CraneController`, a `JointHold`, or None (free
+    joints). `noise` is an optional `measurement_noise(...)` interpolation. With
+    `progress`, the solve runs in equal chunks of `ts` (one compilation) and a progress
+    bar shows simulated time. `solver_options` go to `solve_closed_loop`.
     """
     ts = jnp.asarray(ts, dtype=float)
     if ts.ndim != 1 or ts.shape[0] < 2 or not np.all(np.diff(np.asarray(ts)) > 0):
         raise ValueError("ts must be a strictly increasing 1-D array of at least 2 times")
-    state0 = initial_closed_loop_state(model, ctrl, q0)
-    if hold is None and model.multibody.n_joints > 0:
-        hold = default_joint_hold(model, state0.q[6:])
-    model, env, ctrl, state0, hold = _canonical((model, env, ctrl, state0, hold))
+    if isinstance(crane, str):
+        if crane != "default":
+            raise ValueError(
+                f"crane must be 'default', a CraneController, a JointHold or None, got {crane!r}"
+            )
+        crane = None
+        if model.multibody.n_joints > 0:
+            q_start = initial_closed_loop_state(model, ctrl, q0).q if q0 is None else q0
+            crane = default_crane_controller(
+                model.multibody, jnp.asarray(q_start)[6:], smooth=ctrl.smooth
+            )
+    state0 = initial_closed_loop_state(model, ctrl, q0, crane, wire_state)
+    model, env, ctrl, state0, crane = _canonical((model, env, ctrl, state0, crane))
     count = _chunks(ts.shape[0] - 1) if progress else 1
     length = (ts.shape[0] - 1) // count
     bar = _progress_bar(float(ts[-1] - ts[0])) if progress else None
@@ -346,20 +532,31 @@ def simulate_dp(
         chunk = ts[i * length : (i + 1) * length + 1]
         if runs:
             state0 = jax.tree_util.tree_map(lambda x: x[-1], runs[-1].state)
-        run = solve_closed_loop(model, env, ctrl, state0, chunk, hold, noise, **solver_options)
-        if not bool(run.result == diffrax.RESULTS.successful):
-            raise SimulationError(
-                f"the closed-loop solve failed at t ≈ {float(chunk[0]):.1f} s: "
-                f"{diffrax.RESULTS[run.result]} after {int(run.num_steps)} steps"
-            )
-        if not np.all(np.isfinite(np.asarray(run.state.q))):
-            raise SimulationError("the closed-loop solution diverged: non-finite state")
+        run = solve_closed_loop(model, env, ctrl, state0, chunk, crane, noise, **solver_options)
+        check_run(run, float(chunk[0]))
         runs.append(run)
         if bar is not None:
             bar.update(float(chunk[-1] - chunk[0]))
     if bar is not None:
         bar.close()
     return _join(runs)
+
+
+def check_run(run: ClosedLoopRun, t0: float = 0.0) -> None:
+    """Raise SimulationError if any solve of `run` (batched or not) failed or diverged."""
+    ok = np.atleast_1d(np.asarray(run.result == diffrax.RESULTS.successful))
+    if not np.all(ok):
+        what = (
+            diffrax.RESULTS[run.result]
+            if ok.size == 1
+            else f"batch members {np.flatnonzero(~ok).tolist()}"
+        )
+        raise SimulationError(
+            f"the closed-loop solve failed after t ≈ {t0:.1f} s: {what} "
+            f"after {np.asarray(run.num_steps).tolist()} steps"
+        )
+    if not np.all(np.isfinite(np.asarray(run.state.q))):
+        raise SimulationError("the closed-loop solution diverged: non-finite state")
 
 
 def _chunks(intervals: int, most: int = 25) -> int:
@@ -377,13 +574,15 @@ def _progress_bar(total: float):
     )
 
 
-def _join(runs: list[ClosedLoopRun]) -> ClosedLoopRun:
-    """One run from consecutive chunks (each later chunk repeats its first time)."""
+def _join(runs: list[ClosedLoopRun], axis: int = 0) -> ClosedLoopRun:
+    """One run from consecutive chunks (each later chunk repeats its first time); `axis`
+    is the time axis (1 for a batch of runs)."""
     if len(runs) == 1:
         return runs[0]
+    later = (slice(None),) * axis + (slice(1, None),)
 
     def join(*xs):
-        return jnp.concatenate([xs[0]] + [x[1:] for x in xs[1:]])
+        return jnp.concatenate([xs[0]] + [x[later] for x in xs[1:]], axis=axis)
 
     return ClosedLoopRun(
         t=join(*[r.t for r in runs]),

@@ -1,6 +1,8 @@
-"""The assembled model: the multibody IC-field with every subsystem attached by ports.
+"""The assembled physical model: the multibody IC-field with every subsystem on its port.
 
-For now: vessel + crane, gravity on every body, and the hydrodynamics of MODEL.md §5–8.
+Vessel + crane (gravity on every body), the hydrodynamics of MODEL.md §5–8 and, optionally,
+the lumped wire and payload hanging from the crane tip (§11). The controllers live in
+`closed_loop.py`.
 """
 
 from __future__ import annotations
@@ -11,22 +13,46 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import _validation as check
+from .crane_wire import static_tip_force, tip_quasi_force
 from .hydro.model import Environment, Hydrodynamics, hydro_quasi_force
 from .multibody import Multibody, check_coordinates, gravity_quasi_force, mass_matrix
 from .reference import (
+    CRANE_TIP,
     reference_crane_angles,
     reference_hydrodynamics,
     reference_multibody,
     reference_vessel,
 )
 from .simulate import Trajectory, simulate_multibody
+from .wire import WireParams, reference_wire
 
 
 class VesselModel(eqx.Module):
-    """The vessel + crane multibody and the hydrodynamics of its hull."""
+    """The vessel + crane multibody, the hydrodynamics of its hull and the crane wire.
+
+    wire: the wire and payload on the crane tip (`WireParams`), or None (no wire at all).
+        Its `attached` leaf switches the load on (1) and off (0) inside one vmap batch.
+    tip: (3,) the crane tip [m] in the frame of the last link (the wire's port).
+    """
 
     multibody: Multibody
     hydro: Hydrodynamics
+    wire: WireParams | None
+    tip: Float[Array, "3"]
+
+    def __init__(self, multibody, hydro, wire=None, tip=CRANE_TIP):
+        self.multibody = multibody
+        self.hydro = hydro
+        if wire is not None:
+            if not isinstance(wire, WireParams):
+                raise ValueError(f"wire must be a WireParams or None, got {type(wire).__name__}")
+            if multibody.n_joints == 0:
+                raise ValueError("a wire needs a crane: the multibody has no joints")
+        self.wire = wire
+        self.tip = jnp.asarray(tip, dtype=float)
+        check.check_shape("tip", self.tip, (3,))
+        check.check_finite("tip", self.tip)
 
     @property
     def n(self) -> int:
@@ -62,10 +88,18 @@ def joint_hold_force(mb: Multibody, hold: JointHold, q, omega, g) -> Float[Array
     return jnp.zeros(mb.n).at[6:].set(tau)
 
 
-def reference_model(crane: bool = True) -> VesselModel:
-    """MODEL.md §12: the reference vessel, with its crane unless `crane=False` (k = 0)."""
+def reference_model(crane: bool = True, wire: bool | float = False) -> VesselModel:
+    """MODEL.md §12: the reference vessel, with its crane unless `crane=False` (k = 0).
+
+    wire: False for no wire; True (or an `attached` value in [0, 1]) adds the reference
+    wire and 100 t payload (`reference_wire`). `wire=0.0` keeps the wire in the state but
+    unloaded, so it batches with the loaded model.
+    """
     mb = reference_multibody() if crane else Multibody(reference_vessel())
-    return VesselModel(mb, reference_hydrodynamics())
+    wire_params = None
+    if wire is not False:
+        wire_params = reference_wire(attached=1.0 if wire is True else wire)
+    return VesselModel(mb, reference_hydrodynamics(), wire_params)
 
 
 def free_floating_force(t, q, omega, args) -> Float[Array, " n"]:
@@ -78,10 +112,14 @@ def free_floating_force(t, q, omega, args) -> Float[Array, " n"]:
 
 
 def _hydrostatic_residual(model: VesselModel, q: Array) -> Array:
-    """Net heave force and roll, pitch moments of weights and buoyancy at rest (3,)."""
-    tau = gravity_quasi_force(model.multibody, q, model.hydro.g)
+    """Net heave force and roll, pitch moments of weights, buoyancy and the hanging wire (3,)."""
+    mb, hydro = model.multibody, model.hydro
+    tau = gravity_quasi_force(mb, q, hydro.g)
     zero = jnp.zeros(model.n)
-    tau = tau + hydro_quasi_force(0.0, q, zero, (model.hydro, Environment()))
+    tau = tau + hydro_quasi_force(0.0, q, zero, (hydro, Environment()))
+    if model.wire is not None:
+        force = static_tip_force(model.wire, mb, model.tip, q, hydro.rho, hydro.g)
+        tau = tau + tip_quasi_force(mb, model.tip, q, force)
     return tau[2:5]
 
 
@@ -100,8 +138,9 @@ def _equilibrium_newton(model: VesselModel, q_guess: Array) -> Array:
 def static_equilibrium(model: VesselModel, q_guess=None) -> Float[Array, " n"]:
     """Heave, roll and pitch at which weights and buoyancy balance in calm water.
 
-    The other coordinates (position, heading, crane joints) are kept from `q_guess`
-    (default: at the origin, heading 0, crane at its reference angles).
+    A wire hangs at rest from the tip and loads it with its net weight. The other
+    coordinates (position, heading, crane joints) are kept from `q_guess` (default: at the
+    origin, heading 0, crane at its reference angles).
     """
     if q_guess is None:
         q_guess = jnp.zeros(model.n)

@@ -1,0 +1,89 @@
+"""The case study end to end (MODEL.md §13), shortened: batch, summary, CLI, exit codes.
+
+Every run here has the same duration and save interval, so they share one compiled solve
+(and, through the persistent cache, with notebooks/01_case_study.ipynb).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from vesselsim import cli
+from vesselsim.case_study import run_case_study
+
+DURATION = 20.0  # s; the notebook uses the same, to share the compiled solve
+
+
+@pytest.fixture(scope="module")
+def two_runs():
+    first = run_case_study(duration=DURATION, seed=4, progress=False)
+    second = run_case_study(duration=DURATION, seed=4, progress=False)
+    return first, second
+
+
+TIMING = {"wall_time_s", "compile_time_s", "real_time_factor", "steps", "solver"}
+
+
+def test_same_seed_gives_identical_summary(two_runs):
+    first, second = two_runs
+    for case in ("loaded", "unloaded"):
+        a = {k: v for k, v in first.summary[case].items() if k not in TIMING}
+        b = {k: v for k, v in second.summary[case].items() if k not in TIMING}
+        assert a == b
+    assert first.summary["loaded"]["steps"] == second.summary["loaded"]["steps"]
+
+
+def test_batch_holds_both_cases_with_the_summary_keys(two_runs):
+    result, _ = two_runs
+    keys = {
+        "roll_mean_deg", "roll_std_deg", "yaw_error_std_deg", "yaw_rate_std_deg_s",
+        "north_error_rms_m", "east_error_rms_m", "energy_kwh", "peak_power_kw",
+        "roll_band_power_0p1_0p5hz", "crane_joint_error_rms_deg", "wall_time_s",
+        "compile_time_s", "real_time_factor", "solver", "steps",
+    }  # fmt: skip
+    assert keys <= set(result.summary["unloaded"])
+    assert keys | {"tension_mean_kn", "tension_std_kn"} <= set(result.summary["loaded"])
+    loaded, unloaded = result.runs["loaded"], result.runs["unloaded"]
+    assert loaded.t.shape == unloaded.t.shape == (int(DURATION / 0.5) + 1,)
+    # The load heels the vessel to port from the first instant; the unloaded crane barely.
+    assert result.summary["loaded"]["roll_mean_deg"] < -1.5
+    assert abs(result.summary["unloaded"]["roll_mean_deg"]) < 0.5
+    # The loaded top tension is the payload's submerged weight (MODEL.md §12: 852.9 kN
+    # plus the wire) give or take its dynamics; unloaded, the wire is detached.
+    assert 800.0 < result.summary["loaded"]["tension_mean_kn"] < 920.0
+    assert np.all(np.asarray(unloaded.signals.tension) == 0.0)
+    # The crane holds its references in both cases (a few tenths of a degree).
+    for case in ("loaded", "unloaded"):
+        assert max(result.summary[case]["crane_joint_error_rms_deg"]) < 1.0
+
+
+def test_cli_writes_every_output(two_runs, tmp_path, capsys):
+    out = tmp_path / "cs"
+    code = cli.main(["case-study", "--duration", str(DURATION), "--seed", "4", "--out", str(out)])
+    assert code == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"results.nc", "summary.json", "report.md"} <= names
+    assert sum(n.endswith(".png") for n in names) == 7
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) == {"loaded", "unloaded"}
+    printed = capsys.readouterr().out
+    assert "roll_mean_deg" in printed and "real-time factor" in printed
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--duration", "-5"], "--duration must be > 0 s, got -5.0"),
+        (["--case", "heavy"], "--case must be loaded, unloaded or both, got 'heavy'"),
+        (["--hs", "-1"], "--hs must be >= 0 m, got -1.0"),
+        (["--tp", "0"], "--tp must be > 0 s, got 0.0"),
+        (["--out", "/proc/vesselsim-cannot-write"], "cannot be written"),
+    ],
+)
+def test_bad_input_gives_one_line_and_exit_code_2(argv, message, capsys):
+    code = cli.main(["case-study", *argv])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
