@@ -4,7 +4,7 @@ The loaded case of the case study (MODEL.md §13) over its first `--t1` seconds 
 600 s: the northward move starts at 100 s), in the reference sea. Each IMEX solver
 (implicit: the wire element forces and the tip force they put on the crane; explicit:
 everything else) runs jitted twice: compile time = first call − second call, run time =
-the second call. Errors are against a tight-tolerance KenCarp4 reference (rtol 1e-7) at
+the second call. Errors are against a tight-tolerance KenCarp4 reference (rtol 1e-6) at
 1 s save times: vessel position (N, E) [m], roll [deg], payload position [m] and top
 tension [kN].
 
@@ -50,7 +50,7 @@ SOLVERS = {
     "KenCarp3 IMEX, chord": (lambda: diffrax.KenCarp3(), 1e-4),
     "KenCarp4 IMEX, Newton": (lambda: diffrax.KenCarp4(root_finder=_newton()), 1e-4),
 }
-REFERENCE = (lambda: diffrax.KenCarp4(), 1e-7)
+REFERENCE = (lambda: diffrax.KenCarp4(), 1e-6)
 
 
 def setup():

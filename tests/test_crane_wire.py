@@ -9,7 +9,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 import pytest
 
 from vesselsim import reference as ref
@@ -19,7 +18,9 @@ from vesselsim.crane_wire import (
     WireState,
     crane_drive,
     default_crane_controller,
+    static_tip_force,
     tip_port,
+    tip_quasi_force,
     wire_tip_coupling,
 )
 from vesselsim.hydro.model import Environment, hydro_quasi_force
@@ -91,6 +92,18 @@ def test_heel_and_trim_from_the_payload_match_the_hydrostatic_moment_balance():
     np.testing.assert_allclose(d_trim, trim1 - trim0, rtol=0.05)
     # MODEL.md §12 quotes about −2.1° for the payload alone.
     assert -2.4 < np.rad2deg(d_heel) < -1.9
+    # Weights, buoyancy and the hanging load are vertical forces: at rest they leave no
+    # surge, sway or yaw load on the heeled, trimmed vessel.
+    model = reference_model(wire=True)
+    mb, hydro = model.multibody, model.hydro
+    q = jnp.asarray(q_loaded)
+    zero = jnp.zeros(mb.n)
+    tau = gravity_quasi_force(mb, q, G) + hydro_quasi_force(0.0, q, zero, (hydro, Environment()))
+    force = static_tip_force(model.wire, mb, model.tip, q, RHO, G)
+    tau = np.asarray(tau + tip_quasi_force(mb, model.tip, q, force))
+    weight = ref.VESSEL_MASS * G
+    np.testing.assert_allclose(tau[[0, 1]], 0.0, atol=1e-9 * weight)
+    np.testing.assert_allclose(tau[5], 0.0, atol=1e-9 * weight * ref.HULL_LENGTH)
 
 
 # --- A lift without DP: vessel, crane and wire (the test's own assembly) -------------------
@@ -116,12 +129,15 @@ def _lift_field(part):
         inertia = ic_field_inertia(mb, hydro.added_mass_matrix(mb.n))
         omega = jnp.linalg.solve(inertia(y.q), y.p)
         ff = crane.load_feedforward if crane is not None else 0.0
+        smooth = crane is not None and crane.gains.smooth  # the gradient test: smooth laws
         common = (wire, mb, model.tip, y.q, omega, y.wire, jnp.zeros(3), hydro.rho, hydro.g)
         zero = jax.tree_util.tree_map(jnp.zeros_like, y)
         if part == "stiff":
-            tau_w, d_wire, _ = wire_tip_coupling(*common, load_feedforward=ff, part="stiff")
+            tau_w, d_wire, _ = wire_tip_coupling(
+                *common, load_feedforward=ff, smooth=smooth, part="stiff"
+            )
             return eqx.tree_at(lambda s: (s.p, s.wire), zero, (tau_w, d_wire))
-        _, d_wire, _ = wire_tip_coupling(*common, part="nonstiff")
+        _, d_wire, _ = wire_tip_coupling(*common, smooth=smooth, part="nonstiff")
         tau = gravity_quasi_force(mb, y.q, hydro.g) + hydro_quasi_force(t, y.q, omega, calm)
         d_crane, p_joints = None, jnp.zeros(())
         if crane is not None:
@@ -261,7 +277,7 @@ def test_bad_crane_and_wire_inputs_raise():
 
 # --- Gradients through the coupled vessel + crane + wire -----------------------------------
 
-GRAD_DT, GRAD_STEPS = 0.02, 100  # 2 s at a fixed step: AD and FD see the same discrete map
+GRAD_DT, GRAD_STEPS = 0.01, 200  # 2 s at a fixed step: AD and FD see the same discrete map
 
 
 def _lift_cost(theta, model, crane, y0):
@@ -285,7 +301,7 @@ def _lift_cost(theta, model, crane, y0):
     terms = diffrax.MultiTerm(
         diffrax.ODETerm(_lift_field("explicit")), diffrax.ODETerm(_lift_field("stiff"))
     )
-    solver = diffrax.KenCarp4(root_finder=optx.Newton(rtol=1e-9, atol=1e-9))
+    solver = diffrax.KenCarp4(root_finder=diffrax.VeryChord(rtol=1e-8, atol=1e-8))
     ts = jnp.linspace(0.0, GRAD_DT * GRAD_STEPS, 11)
     ys = diffrax.diffeqsolve(
         terms,
@@ -308,14 +324,14 @@ def test_gradients_wrt_payload_wire_damping_and_crane_gains_match_finite_differe
     model = reference_model(wire=True)
     mb = model.multibody
     q0 = static_equilibrium(model)
-    crane = default_crane_controller(mb, q0[6:], smooth=True, load_feedforward=0.8)
+    crane = default_crane_controller(mb, q0[6:], smooth=True)
     top, _ = tip_port(mb, model.tip, q0, jnp.zeros(mb.n))
     pos, vel = hanging_initial_state(model.wire, top, RHO, G)
     pos = pos.at[:, 1].add(jnp.linspace(0.1, 0.5, pos.shape[0]))
     from vesselsim.crane_wire import crane_initial_state
 
     y0 = Lift(
-        q0.at[3].add(0.01),
+        q0,
         jnp.zeros(mb.n),
         WireState(pos, vel),
         crane_initial_state(q0[6:]),

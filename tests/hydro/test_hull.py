@@ -63,3 +63,20 @@ def test_bad_hydrodynamic_coefficients_are_rejected():
         )
     with pytest.raises(ValueError, match=r"current must have shape \(3,\)"):
         vs.Environment(current=[0.2, 0.0])
+
+
+def test_buoyancy_is_one_vertical_force_so_its_moment_is_normal_to_it():
+    """A single force F at a point has a moment M = r × F with M · F = 0; the roll, pitch and
+    yaw moments of the metacentric model must be that of one vertical force (else weights
+    and buoyancy would spin a heeled, trimmed vessel about the vertical)."""
+    hull = vs.BoxHull(107.0, 22.0, 10.0, 5.1184)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        heave, phi, theta, psi = rng.uniform([-0.5, -0.3, -0.1, -3.0], [0.5, 0.3, 0.1, 3.0])
+        q = jnp.array([1.0, 2.0, heave, phi, theta, psi])
+        wrench = np.asarray(buoyancy_force(hull, q, RHO, G))
+        force, moment = wrench[:3], wrench[3:]
+        assert abs(force @ moment) <= 1e-12 * np.linalg.norm(force) * np.linalg.norm(moment)
+        # And the force is vertical in the inertial frame.
+        vertical = np.asarray(vs.rotation(q[3:6])) @ force
+        np.testing.assert_allclose(vertical[:2], 0.0, atol=1e-9 * abs(vertical[2]))
