@@ -4,7 +4,7 @@ The loaded case of the case study (MODEL.md §13) over its first `--t1` seconds 
 600 s: the northward move starts at 100 s), in the reference sea. Each IMEX solver
 (implicit: the wire element forces and the tip force they put on the crane; explicit:
 everything else) runs jitted twice: compile time = first call − second call, run time =
-the second call. Errors are against a tight-tolerance KenCarp4 reference (rtol 1e-6) at
+the second call. Errors are against a tight-tolerance KenCarp4 (Newton) reference (rtol 1e-6) at
 1 s save times: vessel position (N, E) [m], roll [deg], payload position [m] and top
 tension [kN].
 
@@ -46,11 +46,13 @@ def _newton():
 
 
 SOLVERS = {
-    "KenCarp4 IMEX, chord (default)": (lambda: diffrax.KenCarp4(), 1e-4),
+    "KenCarp4 IMEX, chord": (lambda: diffrax.KenCarp4(), 1e-4),
     "KenCarp3 IMEX, chord": (lambda: diffrax.KenCarp3(), 1e-4),
-    "KenCarp4 IMEX, Newton": (lambda: diffrax.KenCarp4(root_finder=_newton()), 1e-4),
+    "KenCarp4 IMEX, Newton (default)": (lambda: diffrax.KenCarp4(root_finder=_newton()), 1e-4),
 }
-REFERENCE = (lambda: diffrax.KenCarp4(), 1e-6)
+# Newton for the reference: at tight tolerances the chord iteration keeps failing and
+# shrinking the step (a chord reference at rtol 1e-6 did not finish in 25 min).
+REFERENCE = (lambda: diffrax.KenCarp4(root_finder=_newton()), 1e-6)
 
 
 def setup():
@@ -125,33 +127,18 @@ def main():
         f"{jax.default_backend()}, float64; {jax.device_count()} device(s)"
     )
     print(f"loaded case study, first {args.t1:g} s, reference sea; save every 1 s")
-    make, rtol = REFERENCE
-    start = time.perf_counter()
-    ref, ref_steps, _ = jax.block_until_ready(make_solve(make(), rtol, args.t1)(*setup_args))
-    ref_run = time.perf_counter() - start  # compile included: run once
-    ref = {k: np.asarray(v) for k, v in ref.items()}
-    print(
-        f"reference: KenCarp4 IMEX rtol {rtol:g}: {int(ref_steps)} steps, "
-        f"{ref_run:.1f} s (compile included)"
-    )
+    rows = []
     head = f"{'solver':32s} {'rtol':>6s} {'compile s':>9s} {'run s':>7s} {'RTF':>6s}"
-    print(
-        head + f" {'steps':>7s} {'rej':>5s}  {'N,E m':>8s} {'roll °':>8s} {'payload m':>9s} "
-        f"{'T kN':>7s}"
-    )
+    print(head + f" {'steps':>7s} {'rej':>5s}", flush=True)
     for name, (make, rtol) in SOLVERS.items():
         (out, steps, rejected), compile_s, run = timed(
             make_solve(make(), rtol, args.t1), setup_args
         )
-        out = {k: np.asarray(v) for k, v in out.items()}
-        err_ne = np.max(np.abs(out["ne"] - ref["ne"]))
-        err_roll = np.rad2deg(np.max(np.abs(out["roll"] - ref["roll"])))
-        err_payload = np.max(np.linalg.norm(out["payload"] - ref["payload"], axis=1))
-        err_t = np.max(np.abs(out["tension"] - ref["tension"])) / 1e3
+        rows.append((name, {k: np.asarray(v) for k, v in out.items()}))
         print(
             f"{name:32s} {rtol:6.0e} {compile_s:9.1f} {run:7.1f} {args.t1 / run:6.2f} "
-            f"{int(steps):7d} {int(rejected):5d}  {err_ne:8.1e} {err_roll:8.1e} "
-            f"{err_payload:9.1e} {err_t:7.2f}"
+            f"{int(steps):7d} {int(rejected):5d}",
+            flush=True,
         )
     t1 = args.explicit_t1
     (out, steps, rejected), compile_s, run = timed(
@@ -160,8 +147,29 @@ def main():
     print(
         f"{'Tsit5 explicit (short horizon)':32s} {1e-4:6.0e} {compile_s:9.1f} {run:7.1f} "
         f"{t1 / run:6.2f} {int(steps):7d} {int(rejected):5d}  over {t1:g} s only: "
-        f"{int(steps) / t1:.0f} steps per simulated s"
+        f"{int(steps) / t1:.0f} steps per simulated s",
+        flush=True,
     )
+    # The reference last: its tight solve is the slowest part, the table above stands alone.
+    make, rtol = REFERENCE
+    start = time.perf_counter()
+    ref, ref_steps, _ = jax.block_until_ready(make_solve(make(), rtol, args.t1)(*setup_args))
+    ref_run = time.perf_counter() - start
+    ref = {k: np.asarray(v) for k, v in ref.items()}
+    print(
+        f"reference: KenCarp4 IMEX (Newton) rtol {rtol:g}: {int(ref_steps)} steps, "
+        f"{ref_run:.1f} s (compile included)"
+    )
+    print(
+        f"{'errors against it, max over 1 s saves':38s} {'N,E m':>8s} {'roll °':>8s} "
+        f"{'payload m':>9s} {'T kN':>7s}"
+    )
+    for name, out in rows:
+        err_ne = np.max(np.abs(out["ne"] - ref["ne"]))
+        err_roll = np.rad2deg(np.max(np.abs(out["roll"] - ref["roll"])))
+        err_payload = np.max(np.linalg.norm(out["payload"] - ref["payload"], axis=1))
+        err_t = np.max(np.abs(out["tension"] - ref["tension"])) / 1e3
+        print(f"{name:38s} {err_ne:8.1e} {err_roll:8.1e} {err_payload:9.1e} {err_t:7.2f}")
 
 
 if __name__ == "__main__":

@@ -564,7 +564,16 @@ def paper_findings(result) -> list[dict[str, str]]:
             why = "the loaded case uses no more energy than the unloaded"
             add(name, paper, measured, "differs", why)
         else:
-            add(name, paper, measured, "differs", f"the increase exceeds {limit}")
+            add(
+                name,
+                paper,
+                measured,
+                "differs",
+                f"the increase exceeds {limit}; a likely cause, not isolated here: the "
+                "reconstructed 100 t payload (MODEL.md §12; the paper's mass is not known) "
+                "swings as a 12.7 s pendulum near the long-period end of the sea, and its "
+                "horizontal pull on the crane tip is a slow load that DP answers with thrust",
+            )
     else:
         skip(name, paper)
 
