@@ -2,10 +2,15 @@
 
 Compiled solves go to a persistent cache shared with the notebooks' kernels (they inherit
 VESSELSIM_CACHE_DIR), so a notebook that runs a solve a test already compiled skips it.
+As the `vesselsim` command does, the tests run with EQX_ON_ERROR=nan (set before equinox
+is imported): JAX caches no program with equinox's host-callback checks
+(tests/test_cli_cache.py), and solve failures are read from diffrax's result codes.
 """
 
 import os
 import tempfile
+
+os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import jax
 

@@ -2,105 +2,72 @@
 
 Importing vesselsim turns on JAX's float64 mode: the physics mixes 1e7 kg masses with
 millimetre wire stretches, and implicit solves of the stiff wire fail in float32.
+
+The public names below load their submodule on first use (PEP 562). That keeps
+`vesselsim --help` quick, and lets the command line choose equinox's runtime-error mode
+before equinox is imported (see `vesselsim.cli.console_main`).
 """
+
+import importlib as _importlib
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from .case_study import CaseStudyResult, run_case_study  # noqa: E402
-from .crane_wire import CraneController, default_crane_controller  # noqa: E402
-from .hydro import (  # noqa: E402
-    BoxHull,
-    Environment,
-    Hydrodynamics,
-    SeaState,
-    jonswap,
-    sea_state,
-)
-from .kinematics import (  # noqa: E402
-    alpha_transpose,
-    beta,
-    euler_rate_matrix,
-    euler_rate_matrix_inv,
-    rotation,
-    skew,
-)
-from .multibody import (  # noqa: E402
-    JOINT_KINDS,
-    Link,
-    Multibody,
-    RigidBody,
-    gravity_quasi_force,
-    inertial_momentum,
-    inertial_to_body,
-    kinetic_energy,
-    mass_matrix,
-    momentum_rate,
-    point_jacobian,
-    point_position,
-    point_quasi_force,
-    point_velocity,
-    quasi_acceleration,
-)
-from .reference import reference_crane_angles, reference_multibody  # noqa: E402
-from .simulate import (  # noqa: E402
-    SimulationError,
-    Trajectory,
-    simulate_multibody,
-    solve_multibody,
-)
-from .system import (  # noqa: E402
-    JointHold,
-    VesselModel,
-    reference_model,
-    simulate_free_floating,
-    static_equilibrium,
-)
-
 __version__ = "0.1.0"
 
-__all__ = [
-    "CaseStudyResult",
-    "CraneController",
-    "default_crane_controller",
-    "run_case_study",
-    "BoxHull",
-    "Environment",
-    "Hydrodynamics",
-    "JointHold",
-    "SeaState",
-    "VesselModel",
-    "jonswap",
-    "reference_model",
-    "sea_state",
-    "simulate_free_floating",
-    "static_equilibrium",
-    "JOINT_KINDS",
-    "Link",
-    "Multibody",
-    "RigidBody",
-    "SimulationError",
-    "Trajectory",
-    "alpha_transpose",
-    "beta",
-    "euler_rate_matrix",
-    "euler_rate_matrix_inv",
-    "gravity_quasi_force",
-    "inertial_momentum",
-    "inertial_to_body",
-    "kinetic_energy",
-    "mass_matrix",
-    "momentum_rate",
-    "point_jacobian",
-    "point_position",
-    "point_quasi_force",
-    "point_velocity",
-    "quasi_acceleration",
-    "reference_crane_angles",
-    "reference_multibody",
-    "rotation",
-    "simulate_multibody",
-    "solve_multibody",
-    "skew",
-]
+_EXPORTS = {
+    ".case_study": ("CaseStudyResult", "run_case_study"),
+    ".crane_wire": ("CraneController", "default_crane_controller"),
+    ".hydro": ("BoxHull", "Environment", "Hydrodynamics", "SeaState", "jonswap", "sea_state"),
+    ".kinematics": (
+        "alpha_transpose",
+        "beta",
+        "euler_rate_matrix",
+        "euler_rate_matrix_inv",
+        "rotation",
+        "skew",
+    ),
+    ".multibody": (
+        "JOINT_KINDS",
+        "Link",
+        "Multibody",
+        "RigidBody",
+        "gravity_quasi_force",
+        "inertial_momentum",
+        "inertial_to_body",
+        "kinetic_energy",
+        "mass_matrix",
+        "momentum_rate",
+        "point_jacobian",
+        "point_position",
+        "point_quasi_force",
+        "point_velocity",
+        "quasi_acceleration",
+    ),
+    ".reference": ("reference_crane_angles", "reference_multibody"),
+    ".simulate": ("SimulationError", "Trajectory", "simulate_multibody", "solve_multibody"),
+    ".system": (
+        "JointHold",
+        "VesselModel",
+        "reference_model",
+        "simulate_free_floating",
+        "static_equilibrium",
+    ),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
+
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str):
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'vesselsim' has no attribute {name!r}")
+    value = getattr(_importlib.import_module(module, __name__), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -15,6 +15,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from .analysis import band_power, rms, wrap
 from .closed_loop import (
@@ -110,9 +111,11 @@ def run_case_study(
 
     ts = jnp.arange(0.0, duration + dt / 2, dt)
     tol = jnp.asarray([rtol, atol])
+    # Chosen here from the concrete rtol: inside the solve it is an array leaf.
+    solver = default_solver(models[0], rtol)
 
     def solve(m, s, t):
-        return _solve_batch(m, env, dp, s, t, crane, tol)
+        return _solve_batch(m, env, dp, s, t, crane, tol, solver)
 
     count = _chunks(ts.shape[0] - 1, most=30)
     length = (ts.shape[0] - 1) // count
@@ -151,7 +154,7 @@ def run_case_study(
         tp_s=float(tp),
         heading_deg=float(heading_deg),
         save_interval_s=float(dt),
-        solver=type(default_solver(models[0])).__name__ + " IMEX (wire implicit)",
+        solver=_solver_name(solver),
         rtol=float(rtol),
         atol=float(atol),
         wall_time_s=wall,
@@ -173,12 +176,20 @@ def run_case_study(
     return CaseStudyResult(per_case, summary, info, dp, crane)
 
 
+def _solver_name(solver) -> str:
+    finder = getattr(solver, "root_finder", None)
+    kind = "Newton" if isinstance(finder, optx.Newton) else "chord"
+    return f"{type(solver).__name__} IMEX (wire implicit, {kind})"
+
+
 @eqx.filter_jit
-def _solve_batch(models, env, dp, states, ts, crane, tol):
+def _solve_batch(models, env, dp, states, ts, crane, tol, solver):
     """`solve_closed_loop` vmapped over the cases (models and initial states)."""
 
     def one(model, state):
-        return solve_closed_loop(model, env, dp, state, ts, crane, rtol=tol[0], atol=tol[1])
+        return solve_closed_loop(
+            model, env, dp, state, ts, crane, solver=solver, rtol=tol[0], atol=tol[1]
+        )
 
     return jax.vmap(one)(models, states)
 

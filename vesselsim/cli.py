@@ -8,6 +8,7 @@ bare vessel + crane with no forces and prints how well energy and momentum are k
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -139,8 +140,8 @@ def enable_compilation_cache() -> str:
         pathlib.Path.home() / ".cache" / "vesselsim" / "jax"
     )
     jax.config.update("jax_compilation_cache_dir", path)
-    # Our solves take tens of seconds to compile; tiny helper kernels are not worth a file.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    # Small kernels too: a run compiles hundreds of them.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
     return path
 
 
@@ -156,8 +157,23 @@ def run_case_study_command(args) -> dict:
         f"vesselsim case-study: {', '.join(cases)}; {args.duration:g} s; Hs {args.hs:g} m, "
         f"Tp {args.tp:g} s, waves from {args.heading:g}°, seed {args.seed}"
     )
+    dp = None
+    if args.gains is not None:
+        from .closed_loop import default_dp_controller
+        from .control.reference_filter import case_study_initial, case_study_schedule
+        from .gains import apply_design, load_gains
+
+        try:
+            design = load_gains(args.gains, args.tp)
+        except ValueError as err:
+            raise UserError(f"--gains: {err}") from None
+        base = default_dp_controller(
+            tp=args.tp, schedule=case_study_schedule(), start=case_study_initial()
+        )
+        dp = apply_design(design, base)
+        print(f"  DP and observer gains from {args.gains}")
     result = case_study.run_case_study(
-        cases, args.duration, args.seed, args.hs, args.tp, args.heading, progress=True
+        cases, args.duration, args.seed, args.hs, args.tp, args.heading, progress=True, dp=dp
     )
     paths = case_study_io.write_results(result, out)
     print(case_study_io.format_summary_table(result.summary))
@@ -198,6 +214,13 @@ def build_parser() -> argparse.ArgumentParser:
     case.add_argument("--tp", type=float, default=8.0, help="peak period [s]")
     case.add_argument("--heading", type=float, default=0.0, help="waves from [deg, compass]")
     case.add_argument("--out", default="results/case-study", help="output directory")
+    case.add_argument(
+        "--gains",
+        default=None,
+        metavar="FILE",
+        help="DP and observer gains file (JSON, from python -m tuning.tune_dp); default: "
+        "the pole-placement and observer-recipe gains",
+    )
     demo = sub.add_parser("demo", help="free-floating vessel + crane; prints energy drift")
     demo.add_argument("--duration", type=float, default=60.0, help="simulated time [s]")
     for name, duration, text in [
@@ -240,5 +263,21 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def console_main() -> int:
+    """The installed `vesselsim` command and `python -m vesselsim`.
+
+    Turns equinox's runtime error checks into NaNs (EQX_ON_ERROR=nan) before equinox is
+    imported, unless the user chose a mode. The only checks in our solves are diffrax's
+    checks that the save times are increasing and inside [t0, t1]; as runtime checks they
+    are host callbacks, and JAX does not write a compiled solve with a host callback to
+    the persistent cache, so every run would compile the batched solve again. Our save
+    times are built by us and validated up front, and a failed or non-finite solve is
+    still caught from diffrax's result codes and the state (`closed_loop.check_run`).
+    """
+    if "equinox" not in sys.modules:
+        os.environ.setdefault("EQX_ON_ERROR", "nan")
+    return main()
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

@@ -29,6 +29,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from . import _validation as check
 from .control.allocation import ThrustAllocation, allocate_saturated
 from .control.dp import DPParams, default_dp_gains, dp_derivative, reference_mass_damping3
 from .control.observer import (
@@ -422,15 +423,20 @@ class ClosedLoopRun(eqx.Module):
 IMEX_SOLVERS = (diffrax.KenCarp3, diffrax.KenCarp4, diffrax.KenCarp5, diffrax.Sil3)
 
 
-def default_solver(model: VesselModel) -> diffrax.AbstractSolver:
-    """Tsit5 without a wire; with one, KenCarp4 IMEX with a Newton root finder.
+def default_solver(model: VesselModel, rtol: float = 1e-4) -> diffrax.AbstractSolver:
+    """Tsit5 without a wire; with one, KenCarp4 IMEX (the wire implicit).
 
-    Newton (a fresh Jacobian per iteration) rather than diffrax's default chord method:
-    the stiff wire Jacobian changes with the element directions, and the chord iteration
-    stalled and forced tiny steps in benchmarks/bench_wire_solvers.py.
+    Its root finder is diffrax's default chord iteration for rtol >= 1e-5 and Newton (a
+    fresh Jacobian per iteration) below. On the loaded case study at rtol 1e-4
+    (benchmarks/bench_full_model.py) the chord ran 3.4× faster than Newton and was no
+    less accurate; at rtol 1e-6 it kept failing and shrinking the step, as the stiff wire
+    Jacobian turns with the element directions, and Newton is the one that finishes.
+    A traced rtol (tolerances as array leaves) gets the chord.
     """
     if model.wire is None:
         return diffrax.Tsit5()
+    if not check.is_concrete(rtol) or float(rtol) >= 1e-5:
+        return diffrax.KenCarp4()
     return diffrax.KenCarp4(root_finder=diffrax.with_stepsize_controller_tols(optx.Newton)())
 
 
@@ -463,10 +469,10 @@ def solve_closed_loop(
 ) -> ClosedLoopRun:
     """Pure, jittable, differentiable closed-loop solve saving at `ts` [s].
 
-    solver: default `default_solver(model)`; an IMEX solver gets the split
+    solver: default `default_solver(model, rtol)`; an IMEX solver gets the split
     (`closed_loop_terms`). dt: a fixed step [s] instead of the adaptive PID controller.
     """
-    solver = default_solver(model) if solver is None else solver
+    solver = default_solver(model, rtol) if solver is None else solver
     controller = (
         diffrax.PIDController(rtol=rtol, atol=atol) if dt is None else diffrax.ConstantStepSize()
     )

@@ -1,0 +1,81 @@
+"""Measurement files for identification: what is accepted and what is refused."""
+
+import numpy as np
+import pytest
+
+from tuning.identify import (
+    COLUMNS,
+    Measurements,
+    check_measurements,
+    excitation,
+    load_measurements,
+    save_measurements,
+)
+
+
+def _data(n=120, dt=1.0):
+    t = np.arange(n) * dt
+    outputs = np.column_stack([0.1 * t, -0.05 * t, 0.01 * t, np.full(n, -2.0)])
+    return Measurements(t, outputs, np.asarray(excitation(t)))
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".nc"])
+def test_round_trip(tmp_path, suffix):
+    data = _data()
+    back = load_measurements(save_measurements(data, tmp_path / f"test{suffix}"))
+    np.testing.assert_allclose(back.t, data.t)
+    np.testing.assert_allclose(back.outputs, data.outputs, rtol=1e-9)
+    np.testing.assert_allclose(back.inputs, data.inputs, rtol=1e-9)
+
+
+def test_columns_in_any_order(tmp_path):
+    data = _data()
+    table = np.column_stack([data.t, data.outputs, data.inputs])[:, ::-1]
+    path = tmp_path / "rev.csv"
+    np.savetxt(path, table, delimiter=",", header=",".join(COLUMNS[::-1]), comments="")
+    np.testing.assert_allclose(load_measurements(path).outputs, data.outputs)
+
+
+def test_wrong_columns_and_units_are_refused(tmp_path):
+    data = _data()
+    table = np.column_stack([data.t, data.outputs, data.inputs])
+    path = tmp_path / "rad.csv"
+    header = ",".join(c.replace("heading_deg", "heading_rad") for c in COLUMNS)
+    np.savetxt(path, table, delimiter=",", header=header, comments="")
+    with pytest.raises(ValueError, match=r"missing columns \['heading_deg'\].*heading_rad given"):
+        load_measurements(path)
+    import xarray as xr
+
+    ds = xr.Dataset({c: ("time", table[:, i], {"units": "m"}) for i, c in enumerate(COLUMNS)})
+    ds.to_netcdf(tmp_path / "units.nc")
+    with pytest.raises(ValueError, match="t_s has units 'm', expected 's'"):
+        load_measurements(tmp_path / "units.nc")
+    with pytest.raises(ValueError, match="does not exist"):
+        load_measurements(tmp_path / "none.csv")
+
+
+def _heading_in_radians_wrapped(d):
+    """A heading that wraps at ±180° between samples (not unwrapped)."""
+    heading = np.where(np.arange(d.t.shape[0]) % 2, 179.0, -179.0)
+    return Measurements(d.t, d.outputs * [1, 1, 0, 1] + heading[:, None] * [0, 0, 1, 0], d.inputs)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda d: Measurements(d.t[:10], d.outputs[:10], d.inputs[:10]), "at least 50"),
+        (lambda d: Measurements(d.t**1.01, d.outputs, d.inputs), "uniformly sampled"),
+        (lambda d: Measurements(d.t * 0.01, d.outputs, d.inputs), r"interval must lie in"),
+        (lambda d: Measurements(d.t + 5.0, d.outputs, d.inputs), "must start at 0"),
+        (lambda d: Measurements(d.t, d.outputs[:, :3], d.inputs), r"outputs must have shape"),
+        (lambda d: Measurements(d.t, d.outputs * np.nan, d.inputs), "NaN or inf"),
+        (_heading_in_radians_wrapped, "jumps by more than 90"),
+        (
+            lambda d: Measurements(d.t, d.outputs * [1, 1, 1, 50], d.inputs),
+            "roll_deg exceeds 45",
+        ),
+    ],
+)
+def test_bad_sampling_and_values_are_refused(change, message):
+    with pytest.raises(ValueError, match=message):
+        check_measurements(change(_data()))

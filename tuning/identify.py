@@ -1,0 +1,459 @@
+"""Identify model parameters from a measured trajectory by least squares through the
+simulator.
+
+The experiment is a thruster test in calm water: the vessel, its crane held by the
+drives and a load on the hook (as a quasi-static point mass at the tip, as in
+`tuning.scenarios`), starts at rest in hydrostatic equilibrium. Known body-frame forces
+τ(t) (surge force, sway force, yaw moment, as the thrusters delivered them) push it
+about, and the current carries it. The data are the time series
+
+    t_s, north_m, east_m, heading_deg, roll_deg, surge_force_n, sway_force_n, yaw_moment_nm
+
+(SI, angles in degrees), from a simulation with noise (`simulate_experiment`) or from a
+user's CSV or NetCDF file (`load_measurements`). The fit (optimistix Levenberg–Marquardt)
+minimises Σ ((y_sim − y) / σ)² over the chosen parameters:
+
+- "damping": linear damping D_L in surge, sway, yaw [kg/s, kg/s, kg·m²/s];
+- "added_mass": added mass A in surge, sway [kg] and yaw [kg·m²];
+- "payload": the load's mass at the tip [kg];
+- "current": current speed [m/s] and the direction it flows towards [deg].
+
+Positive parameters are fitted as logarithms. Standard errors come from the Gauss–Newton
+covariance s² (JᵀJ)⁻¹ at the optimum, s² = RSS / (n − p), mapped to physical units by the
+delta method.
+
+Run: python -m tuning.identify --help
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+from dataclasses import dataclass
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jax.flatten_util import ravel_pytree
+
+from vesselsim.hydro import Environment
+from vesselsim.simulate import solve_multibody
+from vesselsim.system import (
+    VesselModel,
+    _equilibrium_newton,
+    default_joint_hold,
+    free_floating_force,
+    reference_model,
+)
+
+from .scenarios import quasi_static_load_model, with_tip_mass
+
+COLUMNS = (
+    "t_s",
+    "north_m",
+    "east_m",
+    "heading_deg",
+    "roll_deg",
+    "surge_force_n",
+    "sway_force_n",
+    "yaw_moment_nm",
+)
+OUTPUTS = COLUMNS[1:5]
+INPUTS = COLUMNS[5:8]
+# Measurement noise (1 sigma) of RTK GNSS, a gyro compass and a motion reference unit.
+NOISE_SIGMA = np.array([0.05, 0.05, 0.05, 0.01])  # m, m, deg, deg
+GROUPS = ("damping", "added_mass", "payload", "current")
+DOF = np.array([0, 1, 5])  # surge, sway, yaw in the 6-DOF vessel vectors
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """A trajectory: t (T,) [s], outputs (T, 4) north [m], east [m], heading [deg],
+    roll [deg]; inputs (T, 3) surge force [N], sway force [N], yaw moment [N·m]."""
+
+    t: np.ndarray
+    outputs: np.ndarray
+    inputs: np.ndarray
+
+
+def check_measurements(data: Measurements) -> Measurements:
+    """ValueError saying what was expected if the data cannot be fitted."""
+    t = np.asarray(data.t, dtype=float)
+    if t.ndim != 1 or t.shape[0] < 50:
+        raise ValueError(f"t_s must be 1-D with at least 50 samples, got shape {t.shape}")
+    step = np.diff(t)
+    if not np.all(step > 0):
+        raise ValueError("t_s must be strictly increasing")
+    if np.max(np.abs(step - step[0])) > 1e-6 * max(step[0], 1.0):
+        raise ValueError(
+            f"t_s must be uniformly sampled; steps range over [{step.min():g}, {step.max():g}] s"
+        )
+    if not 0.05 <= step[0] <= 10.0:
+        raise ValueError(f"the sampling interval must lie in [0.05, 10] s, got {step[0]:g} s")
+    if abs(t[0]) > 1e-9:
+        raise ValueError(f"t_s must start at 0 (the start of the test, at rest), got {t[0]:g}")
+    for name, arr, width in (("outputs", data.outputs, 4), ("inputs", data.inputs, 3)):
+        arr = np.asarray(arr, dtype=float)
+        if arr.shape != (t.shape[0], width):
+            raise ValueError(f"{name} must have shape ({t.shape[0]}, {width}), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contain NaN or inf; fill or cut the gaps first")
+    heading = np.asarray(data.outputs)[:, 2]
+    if np.max(np.abs(np.diff(heading))) > 90.0:
+        raise ValueError(
+            "heading_deg jumps by more than 90° between samples: give it unwrapped, in degrees"
+        )
+    roll = np.asarray(data.outputs)[:, 3]
+    if np.max(np.abs(roll)) > 45.0:
+        raise ValueError("roll_deg exceeds 45°: is it in degrees?")
+    return Measurements(t, np.asarray(data.outputs, float), np.asarray(data.inputs, float))
+
+
+def load_measurements(path) -> Measurements:
+    """Read a CSV (header row = COLUMNS, in any order) or NetCDF file (variables named by
+    COLUMNS along one dimension, with `units` attributes m, deg, N, N m if present)."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise ValueError(f"measurement file {path} does not exist")
+    if path.suffix.lower() in (".nc", ".nc4", ".netcdf"):
+        import xarray as xr
+
+        with xr.open_dataset(path) as ds:
+            names = set(ds.variables)
+            _check_columns(names, path)
+            for name in COLUMNS:
+                unit = ds[name].attrs.get("units")
+                want = _unit_of(name)
+                if unit is not None and unit.replace(" ", "").replace("·", "") != want:
+                    raise ValueError(
+                        f"{path}: variable {name} has units {unit!r}, expected {want!r}"
+                    )
+            table = {name: np.asarray(ds[name].values, dtype=float) for name in COLUMNS}
+    else:
+        with path.open() as f:
+            header = [h.strip() for h in f.readline().split(",")]
+        _check_columns(set(header), path)
+        raw = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        if raw.shape[1] != len(header):
+            raise ValueError(f"{path}: rows have {raw.shape[1]} values, the header {len(header)}")
+        table = {name: raw[:, header.index(name)] for name in COLUMNS}
+    data = Measurements(
+        table["t_s"],
+        np.stack([table[c] for c in OUTPUTS], axis=1),
+        np.stack([table[c] for c in INPUTS], axis=1),
+    )
+    return check_measurements(data)
+
+
+def _unit_of(name: str) -> str:
+    return {"s": "s", "m": "m", "deg": "deg", "n": "N", "nm": "Nm"}[name.rsplit("_", 1)[1]]
+
+
+def _check_columns(names: set, path) -> None:
+    missing = [c for c in COLUMNS if c not in names]
+    if missing:
+        hints = []
+        for c in missing:
+            stem = c.rsplit("_", 1)[0]
+            other = [n for n in names if str(n).startswith(stem + "_")]
+            if other:
+                hints.append(f"{other[0]} given but {c} expected (units in the name: SI, deg)")
+        raise ValueError(
+            f"{path}: missing columns {missing}; expected {list(COLUMNS)}"
+            + (f" ({'; '.join(hints)})" if hints else "")
+        )
+
+
+def save_measurements(data: Measurements, path) -> pathlib.Path:
+    """Write `data` as CSV (or NetCDF for a .nc path) in the COLUMNS layout."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table = np.column_stack([data.t, data.outputs, data.inputs])
+    if path.suffix.lower() == ".nc":
+        import xarray as xr
+
+        ds = xr.Dataset(
+            {
+                name: ("time", table[:, i], {"units": _unit_of(name)})
+                for i, name in enumerate(COLUMNS)
+            }
+        )
+        ds.to_netcdf(path)
+    else:
+        np.savetxt(path, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.10g")
+    return path
+
+
+# --- The model with the parameters ------------------------------------------------------
+
+
+def truth_parameters() -> dict[str, jnp.ndarray]:
+    """The reference values (MODEL.md §12) of every identifiable parameter."""
+    model = reference_model(wire=False)
+    loaded = quasi_static_load_model()
+    tip_mass = loaded.multibody.links[-1].body.mass - model.multibody.links[-1].body.mass
+    return {
+        "damping": model.hydro.linear_damping[DOF],
+        "added_mass": model.hydro.added_mass[DOF],
+        "payload": jnp.reshape(tip_mass, (1,)),
+        "current": jnp.array([0.2, 180.0]),  # 0.2 m/s flowing south
+    }
+
+
+def _current_vector(current):
+    speed, towards = current[0], jnp.deg2rad(current[1])
+    return jnp.stack([speed * jnp.cos(towards), speed * jnp.sin(towards), 0.0])
+
+
+def build(params: dict) -> tuple[VesselModel, Environment]:
+    """The model and (calm-sea) environment of a full parameter dict (see truth_parameters)."""
+    base = reference_model(wire=False)
+    hydro = eqx.tree_at(
+        lambda h: (h.linear_damping, h.added_mass),
+        base.hydro,
+        (
+            base.hydro.linear_damping.at[DOF].set(params["damping"]),
+            base.hydro.added_mass.at[DOF].set(params["added_mass"]),
+        ),
+    )
+    model = with_tip_mass(eqx.tree_at(lambda m: m.hydro, base, hydro), params["payload"][0])
+    return model, Environment(None, _current_vector(params["current"]))
+
+
+def excitation(t, amplitude=(4e5, 3e5, 2e7)):
+    """A test thrust programme at the times t (T,) [s]: (T, 3) body-frame surge, sway
+    force [N] and yaw moment [N·m].
+
+    Sums of three sines per axis (periods 60–400 s), with the amplitudes given, so every
+    axis is excited in the band of its mass (accelerating) and of its damping (steady)."""
+    t = jnp.atleast_1d(jnp.asarray(t, dtype=float))
+    periods = jnp.array([[400.0, 150.0, 60.0], [300.0, 120.0, 70.0], [350.0, 180.0, 80.0]])
+    phases = jnp.array([[0.0, 1.0, 2.0], [0.5, 2.5, 1.5], [1.2, 0.3, 2.2]])
+    waves = jnp.sin(2 * jnp.pi * t[:, None, None] / periods[None] + phases[None])
+    return jnp.asarray(amplitude)[None, :] * jnp.sum(waves, axis=-1) / 3.0
+
+
+def _simulate(params, ts, inputs, dt):
+    """Outputs (T, 4) of the model: north, east [m], heading, roll [deg]."""
+    model, env = build(params)
+    mb = model.multibody
+    guess = jnp.zeros(mb.n).at[6:].set(jnp.deg2rad(jnp.array([90.0, 30.0, 30.0])))
+    q0 = _equilibrium_newton(model, guess)
+    hold = default_joint_hold(model, q0[6:])
+    force_of_t = diffrax.LinearInterpolation(ts, inputs)
+
+    def forces(t, q, omega, args):
+        tau = free_floating_force(t, q, omega, (model, env, hold))
+        return tau.at[DOF].add(force_of_t.evaluate(t))
+
+    traj = solve_multibody(
+        mb,
+        q0,
+        jnp.zeros(mb.n),
+        ts,
+        forces,
+        None,
+        model.hydro.g,
+        model.hydro.added_mass_matrix(mb.n),
+        solver=diffrax.Tsit5(),
+        dt=dt,
+        max_steps=200_000,
+    )
+    q = traj.q
+    return jnp.stack([q[:, 0], q[:, 1], jnp.rad2deg(q[:, 5]), jnp.rad2deg(q[:, 3])], axis=1)
+
+
+def simulate_experiment(
+    duration=600.0, sample=1.0, noise=True, seed=0, params=None, dt=0.1
+) -> Measurements:
+    """The thruster test simulated at `params` (default: the truth), sampled every
+    `sample` s, with Gaussian measurement noise NOISE_SIGMA if `noise`."""
+    params = truth_parameters() if params is None else params
+    ts = jnp.arange(0.0, duration + sample / 2, sample)
+    inputs = excitation(ts)
+    outputs = np.asarray(jax.jit(_simulate, static_argnums=3)(params, ts, inputs, dt))
+    if noise:
+        rng = np.random.default_rng(seed)
+        outputs = outputs + rng.normal(size=outputs.shape) * NOISE_SIGMA
+    return Measurements(np.asarray(ts), outputs, np.asarray(inputs))
+
+
+# --- The fit ------------------------------------------------------------------------------
+
+
+def _to_theta(params, groups):
+    theta = {}
+    for g in groups:
+        if g == "current":
+            theta[g] = jnp.asarray(params[g], dtype=float)
+        else:
+            theta[g] = jnp.log(jnp.asarray(params[g], dtype=float))
+    return theta
+
+
+def _from_theta(theta, fixed):
+    params = dict(fixed)
+    for g, v in theta.items():
+        params[g] = v if g == "current" else jnp.exp(v)
+    return params
+
+
+@dataclass
+class Fit:
+    """Estimates and standard errors per parameter (physical units), and the fit's
+    figures: rss, dof = n − p, iterations, success."""
+
+    names: list[str]
+    units: list[str]
+    estimate: np.ndarray
+    std_error: np.ndarray
+    rss: float
+    dof: int
+    success: bool
+
+
+NAMES = {
+    "damping": (["D_surge", "D_sway", "D_yaw"], ["kg/s", "kg/s", "kg m^2/s"]),
+    "added_mass": (["A_surge", "A_sway", "A_yaw"], ["kg", "kg", "kg m^2"]),
+    "payload": (["payload_mass"], ["kg"]),
+    "current": (["current_speed", "current_towards"], ["m/s", "deg"]),
+}
+
+
+def identify(data: Measurements, groups=GROUPS, initial=None, dt=0.1, max_steps=60) -> Fit:
+    """Levenberg–Marquardt fit of the parameter `groups` to `data`.
+
+    initial: starting values (full dict like truth_parameters; default: the reference
+    values scaled by 0.7 for the positive parameters and a current of 0.1 m/s towards
+    150°, i.e. a poor first guess). Parameters not in `groups` stay at the reference.
+    """
+    data = check_measurements(data)
+    groups = tuple(groups)
+    bad = [g for g in groups if g not in GROUPS]
+    if not groups or bad:
+        raise ValueError(f"groups must be a non-empty subset of {list(GROUPS)}, got {list(groups)}")
+    fixed = truth_parameters()
+    if initial is None:
+        initial = {
+            g: (v * 0.7 if g != "current" else jnp.array([0.1, 150.0])) for g, v in fixed.items()
+        }
+    ts = jnp.asarray(data.t)
+    inputs = jnp.asarray(data.inputs)
+    y = jnp.asarray(data.outputs)
+    sigma = jnp.asarray(NOISE_SIGMA)
+
+    def residuals(theta, _):
+        sim = _simulate(_from_theta(theta, fixed), ts, inputs, dt)
+        return ((sim - y) / sigma).ravel()
+
+    theta0 = _to_theta(initial, groups)
+    solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
+    sol = optx.least_squares(jax.jit(residuals), solver, theta0, max_steps=max_steps, throw=False)
+    theta = sol.value
+    flat0, unravel = ravel_pytree(theta)
+    jac = jax.jacfwd(lambda x: residuals(unravel(x), None))(flat0)
+    r = residuals(theta, None)
+    rss = float(r @ r)
+    n, p = r.shape[0], flat0.shape[0]
+    cov_theta = (rss / (n - p)) * np.linalg.inv(np.asarray(jac.T @ jac))
+    params = _from_theta(theta, fixed)
+    se_theta = unravel(jnp.sqrt(jnp.diag(jnp.asarray(cov_theta))))  # per group, as theta
+    names, units, estimate, std = [], [], [], []
+    for g in groups:
+        gn, gu = NAMES[g]
+        names += gn
+        units += gu
+        value = np.asarray(params[g], dtype=float)
+        estimate += value.tolist()
+        # Delta method: d(phys)/d(theta) is the value itself for log-parameters.
+        scale = np.ones_like(value) if g == "current" else value
+        std += (np.asarray(se_theta[g]) * np.abs(scale)).tolist()
+    std = np.asarray(std)
+    return Fit(
+        names,
+        units,
+        np.asarray(estimate),
+        std,
+        rss,
+        n - p,
+        bool(sol.result == optx.RESULTS.successful),
+    )
+
+
+def format_fit(fit: Fit, truth: dict | None = None, groups=GROUPS) -> str:
+    """The table: estimate ± standard error, and with `truth` the error in % and in σ."""
+    lines = [
+        f"{'parameter':16s} {'estimate':>13s} {'std err':>11s} {'unit':9s}"
+        + (f" {'truth':>13s} {'error %':>8s} {'z':>6s}" if truth else "")
+    ]
+    flat_truth = None
+    if truth is not None:
+        flat_truth = np.concatenate([np.atleast_1d(np.asarray(truth[g], float)) for g in groups])
+    for i, name in enumerate(fit.names):
+        row = f"{name:16s} {fit.estimate[i]:13.6g} {fit.std_error[i]:11.3g} {fit.units[i]:9s}"
+        if flat_truth is not None:
+            err = fit.estimate[i] - flat_truth[i]
+            row += (
+                f" {flat_truth[i]:13.6g} {100 * err / flat_truth[i]:+8.3f} "
+                f"{err / fit.std_error[i]:+6.2f}"
+            )
+        lines.append(row)
+    lines.append(
+        f"RSS {fit.rss:.4g} on {fit.dof} degrees of freedom "
+        f"(≈ 1 per degree when the noise model fits); converged: {fit.success}"
+    )
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m tuning.identify",
+        description="Least-squares identification of damping, added mass, payload mass and "
+        "current from a thruster test (simulated, or your CSV / NetCDF file).",
+    )
+    parser.add_argument(
+        "--data",
+        default=None,
+        help=f"measurements file (CSV or .nc) with columns {', '.join(COLUMNS)}; "
+        "default: simulate the test",
+    )
+    parser.add_argument("--groups", nargs="+", default=list(GROUPS), choices=list(GROUPS))
+    parser.add_argument("--duration", type=float, default=600.0, help="simulated test [s]")
+    parser.add_argument("--no-noise", action="store_true", help="simulate without noise")
+    parser.add_argument("--seed", type=int, default=0, help="noise seed")
+    parser.add_argument("--save-data", default=None, help="write the simulated test here")
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.data is not None:
+            data = load_measurements(args.data)
+            truth = None
+        else:
+            if not args.duration >= 50.0:
+                raise ValueError(f"--duration must be >= 50 s, got {args.duration}")
+            print(
+                f"identify: simulating a {args.duration:g} s thruster test "
+                f"({'no noise' if args.no_noise else 'with measurement noise'})"
+            )
+            data = simulate_experiment(args.duration, noise=not args.no_noise, seed=args.seed)
+            truth = truth_parameters()
+            if args.save_data:
+                print(f"  wrote {save_measurements(data, args.save_data)}")
+        print(f"identify: fitting {', '.join(args.groups)} to {data.t.shape[0]} samples")
+        fit = identify(data, args.groups)
+    except ValueError as err:
+        print(f"identify: error: {err}", file=sys.stderr)
+        return 2
+    print(format_fit(fit, truth, args.groups))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,432 @@
+"""Batched Monte Carlo of a lift in many sea states, and its operability table.
+
+Every member is the loaded reference vessel (full model: vessel, waves, DP, crane drives,
+the lumped wire and the submerged payload) keeping station at the case study's start pose
+in one sea state. Sea states are the grid seeds × Hs × Tp × wave direction relative to
+the heading. Members run as one `vmap` of one IMEX solve per chunk of `chunk` members.
+Statistics are taken after a `settle` time, while the start transient dies out:
+
+- roll: max |φ| [deg] (static heel from the load included);
+- top tension: max and 95th percentile [kN];
+- DP footprint: max and 95th percentile of the horizontal distance to the set-point [m];
+- energy: thruster energy over the window [kWh].
+
+A sea state (Hs, Tp, direction) is **operable** when every seed stays inside the limits
+(max roll, max tension, max footprint): a lift goes ahead only if it is safe in all the
+wave trains sampled for that weather.
+
+Run: python -m tuning.monte_carlo --out results/monte-carlo  (--help for the grid)
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import pathlib
+import sys
+import time
+from dataclasses import dataclass
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vesselsim.closed_loop import (
+    default_dp_controller,
+    default_solver,
+    initial_closed_loop_state,
+    solve_closed_loop,
+)
+from vesselsim.crane_wire import default_crane_controller
+from vesselsim.dp_runs import reference_environment
+from vesselsim.simulate import _canonical
+from vesselsim.system import reference_model
+
+STATS = {
+    "max_roll_deg": "max |roll| [deg]",
+    "max_tension_kn": "max top tension [kN]",
+    "p95_tension_kn": "95th percentile top tension [kN]",
+    "max_footprint_m": "max horizontal distance to the set-point [m]",
+    "p95_footprint_m": "95th percentile horizontal distance to the set-point [m]",
+    "energy_kwh": "thruster energy over the window [kWh]",
+}
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Operability limits of the lift."""
+
+    max_roll_deg: float = 3.0
+    max_tension_kn: float = 1000.0
+    max_footprint_m: float = 2.0
+
+    def __post_init__(self):
+        for name, value in vars(self).items():
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"limit {name} must be a finite number > 0, got {value}")
+
+
+def sea_grid(seeds=(0, 1), hs=(1.0, 2.0), tp=(6.0, 8.0, 10.0), relative_deg=(0.0, 45.0, 90.0)):
+    """All combinations, as a dict of (B,) arrays: seed, hs [m], tp [s], relative_deg
+    (waves from, relative to the bow [deg]: 0 head seas, 90 beam seas)."""
+    seeds = [int(s) for s in np.atleast_1d(seeds)]
+    values = {"hs": hs, "tp": tp, "relative_deg": relative_deg}
+    values = {k: [float(x) for x in np.atleast_1d(v)] for k, v in values.items()}
+    if any(h < 0 or not np.isfinite(h) for h in values["hs"]):
+        raise ValueError(f"hs must be >= 0 m, got {values['hs']}")
+    if any(t < 2.0 or not np.isfinite(t) for t in values["tp"]):
+        raise ValueError(f"tp must be >= 2 s, got {values['tp']}")
+    if len(seeds) == 0 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct and at least one, got {seeds}")
+    rows = list(itertools.product(seeds, values["hs"], values["tp"], values["relative_deg"]))
+    cols = np.array(rows, dtype=float).T
+    return {"seed": cols[0].astype(int), "hs": cols[1], "tp": cols[2], "relative_deg": cols[3]}
+
+
+def _setup():
+    model = reference_model(wire=True)
+    ctrl = default_dp_controller()
+    q0 = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
+    crane = default_crane_controller(model.multibody, q0[6:])
+    state0 = initial_closed_loop_state(model, ctrl, None, crane)
+    return model, ctrl, crane, state0
+
+
+def _environments(grid, heading_rad):
+    envs = [
+        reference_environment(int(s), h, t, float(np.rad2deg(heading_rad)) + r)
+        for s, h, t, r in zip(
+            grid["seed"], grid["hs"], grid["tp"], grid["relative_deg"], strict=True
+        )
+    ]
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *envs)
+
+
+@eqx.filter_jit
+def _batch_stats(model, envs, ctrl, state0, crane, ts, settle, solver, rtol):
+    """Window statistics (see STATS) of each member, and its ok flag, all (B,)."""
+
+    def one(env):
+        run = solve_closed_loop(
+            model, env, ctrl, state0, ts, crane, solver=solver, rtol=rtol, atol=rtol
+        )
+        keep = ts >= settle
+        roll = jnp.rad2deg(jnp.abs(run.state.q[:, 3]))
+        tension = run.signals.tension[:, 0] / 1e3
+        offset = run.state.q[:, 0:2] - ctrl.start[None, 0:2]
+        footprint = jnp.sqrt(jnp.sum(offset**2, axis=1))
+        # Percentiles over the window: move the samples before `settle` to -inf.
+        low = jnp.where(keep, 0.0, -jnp.inf)
+        i0 = jnp.argmax(keep)  # the first sample of the window
+        stats = {
+            "max_roll_deg": jnp.max(jnp.where(keep, roll, 0.0)),
+            "max_tension_kn": jnp.max(jnp.where(keep, tension, 0.0)),
+            "p95_tension_kn": _window_percentile(tension + low, keep, 95.0),
+            "max_footprint_m": jnp.max(jnp.where(keep, footprint, 0.0)),
+            "p95_footprint_m": _window_percentile(footprint + low, keep, 95.0),
+            "energy_kwh": (run.state.energy[-1] - run.state.energy[i0]) / 3.6e6,
+        }
+        ok = (run.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(run.state.q))
+        return stats, ok, run.num_steps
+
+    return jax.vmap(one)(envs)
+
+
+def _window_percentile(x, keep, p):
+    """p-th percentile of x over the samples where keep (the others are -inf)."""
+    n = jnp.sum(keep)
+    ordered = jnp.sort(x)
+    # The window's samples sit at the end of the sorted array.
+    start = x.shape[0] - n
+    pos = start + (p / 100.0) * (n - 1)
+    lo = jnp.floor(pos).astype(int)
+    hi = jnp.minimum(lo + 1, x.shape[0] - 1)
+    frac = pos - lo
+    return ordered[lo] * (1.0 - frac) + ordered[hi] * frac
+
+
+def run_monte_carlo(
+    grid,
+    horizon: float = 300.0,
+    settle: float = 100.0,
+    dt: float = 0.5,
+    chunk: int = 64,
+    rtol: float = 1e-4,
+    progress: bool = True,
+):
+    """Simulate every member of `grid` (from `sea_grid`) in vmap chunks of `chunk`.
+
+    Returns (stats, info): stats a dict of (B,) arrays (STATS, plus the grid columns and
+    "ok"), info the timings: wall and compile time [s], aggregate and single-run
+    real-time factors, steps.
+    """
+    size = len(grid["seed"])
+    if not horizon > settle >= 0:
+        raise ValueError(f"need horizon > settle >= 0 s, got horizon {horizon}, settle {settle}")
+    if not (isinstance(chunk, int) and chunk >= 1):
+        raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
+    model, ctrl, crane, state0 = _setup()
+    heading = float(ctrl.start[2])
+    solver = default_solver(model, rtol)
+    ts = jnp.arange(0.0, horizon + dt / 2, dt)
+    chunk = min(chunk, size)
+    args = _canonical((model, ctrl, state0, crane))
+    pieces, steps, times = [], [], []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=size, unit="sea state", desc="monte carlo")
+    start = time.perf_counter()
+    for first in range(0, size, chunk):
+        part = {k: v[first : first + chunk] for k, v in grid.items()}
+        n = len(part["seed"])
+        if n < chunk:  # pad the last chunk to the compiled size
+            part = {k: np.concatenate([v, np.repeat(v[-1:], chunk - n)]) for k, v in part.items()}
+        envs = _environments(part, heading)
+        tick = time.perf_counter()
+        m, c, s0, cr = args
+        stats, ok, nsteps = jax.block_until_ready(
+            _batch_stats(m, envs, c, s0, cr, ts, settle, solver, rtol)
+        )
+        times.append(time.perf_counter() - tick)
+        stats = {k: np.asarray(v)[:n] for k, v in stats.items()}
+        stats["ok"] = np.asarray(ok)[:n]
+        pieces.append(stats)
+        steps.append(np.asarray(nsteps)[:n])
+        if bar is not None:
+            bar.update(n)
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - start
+    out = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
+    out.update({k: np.asarray(v) for k, v in grid.items()})
+    info = {
+        "wall_time_s": wall,
+        "solve_time_s": float(np.sum(times)),
+        "chunk": chunk,
+        "members": size,
+        "horizon_s": horizon,
+    }
+    info["steps_max"] = int(np.max(np.concatenate(steps)))
+    return out, info
+
+
+def measure_real_time_factors(grid, horizon=300.0, settle=100.0, chunk=64, rtol=1e-4):
+    """The batch solved twice (the first compiles) and one member alone (twice), for the
+    aggregate and single-run real-time factors; returns (stats, info)."""
+    one = {k: v[:1] for k, v in grid.items()}
+    run_monte_carlo(one, horizon, settle, chunk=1, rtol=rtol, progress=False)
+    _, single = run_monte_carlo(one, horizon, settle, chunk=1, rtol=rtol, progress=False)
+    _, first = run_monte_carlo(grid, horizon, settle, chunk=chunk, rtol=rtol, progress=False)
+    stats, info = run_monte_carlo(grid, horizon, settle, chunk=chunk, rtol=rtol)
+    info["single_run_real_time_factor"] = horizon / single["solve_time_s"]
+    info["aggregate_real_time_factor"] = len(grid["seed"]) * horizon / info["solve_time_s"]
+    info["compile_time_s"] = first["solve_time_s"] - info["solve_time_s"]
+    return stats, info
+
+
+def operability(stats, limits: Limits):
+    """Per sea state (Hs, Tp, direction): the worst seed's figures and whether every seed
+    is inside the limits. Returns a list of dict rows."""
+    keys = sorted(
+        {(h, t, r) for h, t, r in zip(stats["hs"], stats["tp"], stats["relative_deg"], strict=True)}
+    )
+    rows = []
+    for h, t, r in keys:
+        sel = (stats["hs"] == h) & (stats["tp"] == t) & (stats["relative_deg"] == r)
+        worst = {
+            "max_roll_deg": float(np.max(stats["max_roll_deg"][sel])),
+            "max_tension_kn": float(np.max(stats["max_tension_kn"][sel])),
+            "max_footprint_m": float(np.max(stats["max_footprint_m"][sel])),
+        }
+        inside = (
+            worst["max_roll_deg"] <= limits.max_roll_deg
+            and worst["max_tension_kn"] <= limits.max_tension_kn
+            and worst["max_footprint_m"] <= limits.max_footprint_m
+            and bool(np.all(stats["ok"][sel]))
+        )
+        utilisation = max(
+            worst["max_roll_deg"] / limits.max_roll_deg,
+            worst["max_tension_kn"] / limits.max_tension_kn,
+            worst["max_footprint_m"] / limits.max_footprint_m,
+        )
+        rows.append(
+            {
+                "hs": h,
+                "tp": t,
+                "relative_deg": r,
+                "seeds": int(np.sum(sel)),
+                **worst,
+                "utilisation": utilisation,
+                "operable": bool(inside),
+            }
+        )
+    return rows
+
+
+def format_operability(rows, limits: Limits) -> str:
+    """The operability table as text."""
+    head = (
+        f"limits: roll <= {limits.max_roll_deg:g} deg, tension <= {limits.max_tension_kn:g} kN,"
+        f" footprint <= {limits.max_footprint_m:g} m (worst of the seeds)\n"
+        f"{'Hs m':>5s} {'Tp s':>5s} {'dir deg':>7s} {'roll deg':>8s} {'T kN':>7s} "
+        f"{'foot m':>7s} {'util':>5s}  operable"
+    )
+    lines = [head]
+    for r in rows:
+        lines.append(
+            f"{r['hs']:5.2f} {r['tp']:5.1f} {r['relative_deg']:7.0f} {r['max_roll_deg']:8.2f} "
+            f"{r['max_tension_kn']:7.1f} {r['max_footprint_m']:7.2f} {r['utilisation']:5.2f}  "
+            f"{'yes' if r['operable'] else 'NO'}"
+        )
+    return "\n".join(lines)
+
+
+def figure_operability(rows, limits: Limits):
+    """Heat-map per wave direction: utilisation (worst ratio to a limit) over Hs × Tp;
+    cells above 1 are not operable and are hatched."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    dirs = sorted({r["relative_deg"] for r in rows})
+    hs = sorted({r["hs"] for r in rows})
+    tp = sorted({r["tp"] for r in rows})
+    fig, axes = plt.subplots(1, len(dirs), figsize=(4.2 * len(dirs), 3.6), squeeze=False)
+    image = None
+    for ax, d in zip(axes[0], dirs, strict=True):
+        grid = np.full((len(hs), len(tp)), np.nan)
+        for r in rows:
+            if r["relative_deg"] == d:
+                grid[hs.index(r["hs"]), tp.index(r["tp"])] = r["utilisation"]
+        image = ax.imshow(grid, origin="lower", cmap="RdYlGn_r", vmin=0.0, vmax=2.0, aspect="auto")
+        for i in range(len(hs)):
+            for j in range(len(tp)):
+                value = grid[i, j]
+                ax.text(
+                    j,
+                    i,
+                    f"{value:.2f}" + ("" if value <= 1 else "\nNO"),
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                )
+        ax.set_xticks(range(len(tp)), [f"{t:g}" for t in tp])
+        ax.set_yticks(range(len(hs)), [f"{h:g}" for h in hs])
+        ax.set_xlabel("Tp [s]")
+        ax.set_ylabel("Hs [m]")
+        ax.set_title(f"waves {d:g}° off the bow")
+    fig.colorbar(
+        image, ax=axes[0].tolist(), label="utilisation (worst of roll, tension, footprint)"
+    )
+    fig.suptitle(
+        f"Operability of the lift: roll ≤ {limits.max_roll_deg:g}°, tension ≤ "
+        f"{limits.max_tension_kn:g} kN, footprint ≤ {limits.max_footprint_m:g} m"
+    )
+    return fig
+
+
+def write_results(stats, info, rows, limits: Limits, out) -> list[pathlib.Path]:
+    """members.csv (one row per sea state and seed), operability.csv, summary.json and
+    operability.png in `out`."""
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    columns = ["seed", "hs", "tp", "relative_deg", *STATS, "ok"]
+    units = {"seed": "", "hs": "m", "tp": "s", "relative_deg": "deg", "ok": ""}
+    header = ",".join(f"{c}" for c in columns)
+    lines = [header] + [
+        ",".join(str(np.asarray(stats[c])[i].item()) for c in columns)
+        for i in range(len(stats["seed"]))
+    ]
+    paths = [
+        out / "members.csv",
+        out / "operability.csv",
+        out / "summary.json",
+        out / "operability.png",
+    ]
+    paths[0].write_text("\n".join(lines) + "\n")
+    op_cols = list(rows[0])
+    paths[1].write_text(
+        "\n".join([",".join(op_cols)] + [",".join(str(r[c]) for c in op_cols) for r in rows]) + "\n"
+    )
+    paths[2].write_text(
+        json.dumps({"info": info, "limits": vars(limits), "units": {**units, **STATS}}, indent=2)
+        + "\n"
+    )
+    fig = figure_operability(rows, limits)
+    fig.savefig(paths[3], dpi=110)
+    return paths
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m tuning.monte_carlo",
+        description="Batched Monte Carlo of the loaded lift over sea states, with the "
+        "operability table and heat-map.",
+    )
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
+    parser.add_argument(
+        "--hs", type=float, nargs="+", default=[1.0, 2.0], help="significant wave heights [m]"
+    )
+    parser.add_argument(
+        "--tp", type=float, nargs="+", default=[6.0, 8.0, 10.0, 12.0], help="peak periods [s]"
+    )
+    parser.add_argument(
+        "--relative",
+        type=float,
+        nargs="+",
+        default=[0.0, 90.0],
+        help="wave direction relative to the bow [deg]",
+    )
+    parser.add_argument("--horizon", type=float, default=300.0, help="simulated time [s]")
+    parser.add_argument(
+        "--settle", type=float, default=100.0, help="start transient left out of the statistics [s]"
+    )
+    parser.add_argument("--chunk", type=int, default=64, help="members per batched solve")
+    parser.add_argument("--max-roll", type=float, default=3.0, help="limit [deg]")
+    parser.add_argument("--max-tension", type=float, default=1000.0, help="limit [kN]")
+    parser.add_argument("--max-footprint", type=float, default=2.0, help="limit [m]")
+    parser.add_argument("--out", default="results/monte-carlo", help="output directory")
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        limits = Limits(args.max_roll, args.max_tension, args.max_footprint)
+        grid = sea_grid(args.seeds, args.hs, args.tp, args.relative)
+        print(
+            f"monte carlo: {len(grid['seed'])} sea states x {args.horizon:g} s, "
+            f"chunks of {min(args.chunk, len(grid['seed']))}"
+        )
+        stats, info = measure_real_time_factors(grid, args.horizon, args.settle, args.chunk)
+    except ValueError as err:
+        print(f"monte_carlo: error: {err}", file=sys.stderr)
+        return 2
+    rows = operability(stats, limits)
+    print(format_operability(rows, limits))
+    print(
+        f"aggregate real-time factor {info['aggregate_real_time_factor']:.1f} "
+        f"({info['members']} members in one batch of {info['chunk']}), single run "
+        f"{info['single_run_real_time_factor']:.1f}; compile {info['compile_time_s']:.0f} s; "
+        f"jax {jax.__version__} on {jax.default_backend()}"
+    )
+    failed = int(np.sum(~stats["ok"]))
+    if failed:
+        print(
+            f"monte carlo: {failed} members failed to solve; their sea states count as "
+            "not operable",
+            file=sys.stderr,
+        )
+    paths = write_results(stats, info, rows, limits, args.out)
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

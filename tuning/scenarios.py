@@ -1,0 +1,168 @@
+"""vmap batches of sea states and load cases for tuning and Monte Carlo.
+
+A batch member is one (load case, sea state) pair. Every member has the same structure
+(no wire, the crane held by `JointHold`), so the whole batch is one `vmap` of one Tsit5
+solve. The loaded case is the payload's **quasi-static load**: its submerged weight
+(payload + wire − buoyancy) as a point mass fixed at the crane tip. That gives the heel,
+trim and the load's inertia at the tip, but not the pendulum swing: a DP tuned for a
+3000 s manoeuvre cares about the first, and the explicit solve stays ~10× cheaper than
+the stiff wire's IMEX one. Tuned gains are checked on the full wire model afterwards.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vesselsim.closed_loop import (
+    ClosedLoopState,
+    DPController,
+    default_dp_controller,
+    initial_closed_loop_state,
+)
+from vesselsim.control.observer import measurement_noise
+from vesselsim.control.reference_filter import case_study_initial, case_study_schedule
+from vesselsim.crane_wire import static_tip_force
+from vesselsim.dp_runs import reference_environment
+from vesselsim.hydro import Environment
+from vesselsim.reference import SEA_HS, SEA_TP, reference_crane_angles
+from vesselsim.simulate import _canonical
+from vesselsim.system import JointHold, VesselModel, default_joint_hold, reference_model
+
+CASES = ("unloaded", "loaded")
+MODES = {"unloaded": ("unloaded",), "robust": ("unloaded", "loaded")}
+# Position-reference noise of a DGNSS and a gyro compass: 0.5 m and 0.1° (1 sigma).
+NOISE_SIGMA = (0.5, 0.5, np.deg2rad(0.1))
+
+
+def quasi_static_load_model() -> VesselModel:
+    """The reference model with the payload as a point mass at the crane tip.
+
+    The mass is the static top tension over g, (payload + wire) mass minus buoyancy, at
+    the reference pose.
+    """
+    loaded = reference_model(wire=True)
+    mb, hydro = loaded.multibody, loaded.hydro
+    q = jnp.zeros(mb.n).at[6:].set(reference_crane_angles())
+    force = static_tip_force(loaded.wire, mb, loaded.tip, q, hydro.rho, hydro.g)
+    return with_tip_mass(reference_model(wire=False), force[2] / hydro.g)
+
+
+def with_tip_mass(model: VesselModel, mass) -> VesselModel:
+    """`model` with a point mass [kg] fixed at the crane tip (`model.tip` in the last
+    link), merged into the last link by the parallel-axis rule. Traceable in `mass`."""
+    mb = model.multibody
+    link = mb.links[-1]
+    body = link.body
+    mass = jnp.asarray(mass, dtype=float)
+    tip = jnp.asarray(model.tip)
+    total = body.mass + mass
+    cg = (body.mass * body.cg + mass * tip) / total
+
+    def shift(m, r):  # inertia about the new CG of mass m at offset r from it
+        return m * (jnp.dot(r, r) * jnp.eye(3) - jnp.outer(r, r))
+
+    inertia = body.inertia + shift(body.mass, body.cg - cg) + shift(mass, tip - cg)
+    return eqx.tree_at(
+        lambda m: (
+            m.multibody.links[-1].body.mass,
+            m.multibody.links[-1].body.cg,
+            m.multibody.links[-1].body.inertia,
+        ),
+        model,
+        (total, cg, inertia),
+    )
+
+
+class Batch(eqx.Module):
+    """A stacked batch of B members: every array leaf has a leading axis B.
+
+    models: `VesselModel`; envs: `Environment`; states: `ClosedLoopState` (at rest in
+    hydrostatic equilibrium); holds: `JointHold`; noises: measurement noise
+    interpolations; ts: (T,) save times [s] shared by all; labels: B strings.
+    """
+
+    models: VesselModel
+    envs: Environment
+    states: ClosedLoopState
+    holds: JointHold
+    noises: object
+    ts: jnp.ndarray
+    base: DPController
+    labels: tuple[str, ...] = eqx.field(static=True)
+
+    @property
+    def size(self) -> int:
+        return len(self.labels)
+
+
+def _stack(items):
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *items)
+
+
+def make_batch(
+    cases=("unloaded",),
+    seeds=(0,),
+    horizon: float = 300.0,
+    dt: float = 1.0,
+    hs=SEA_HS,
+    tp=SEA_TP,
+    headings_deg=(0.0,),
+    noise: bool = True,
+    base: DPController | None = None,
+) -> Batch:
+    """Members (case, seed, Hs, Tp, heading) for every combination; the §13 manoeuvre.
+
+    cases: subset of ("unloaded", "loaded"); seeds: sea-state seeds (wave phases and
+    measurement noise); horizon [s] from the start of the case study (the northward move
+    starts at 100 s); dt: save step [s] of the cost; hs [m], tp [s]: scalars or sequences;
+    headings_deg: waves from [deg, compass]. base: the controller whose thrusters,
+    reference model and schedule are used (default: `default_dp_controller` with the §13
+    schedule, smooth saturations for gradients).
+    """
+    cases = tuple(cases)
+    bad = [c for c in cases if c not in CASES]
+    if not cases or bad:
+        raise ValueError(f"cases must be a non-empty subset of {list(CASES)}, got {list(cases)}")
+    if not horizon > 0 or not dt > 0 or dt > horizon:
+        raise ValueError(f"horizon and dt must be > 0 s with dt <= horizon, got {horizon}, {dt}")
+    seeds = [int(s) for s in np.atleast_1d(seeds)]
+    hs_list = [float(h) for h in np.atleast_1d(hs)]
+    tp_list = [float(t) for t in np.atleast_1d(tp)]
+    headings = [float(h) for h in np.atleast_1d(headings_deg)]
+    for name, values, low in (("hs", hs_list, 0.0), ("tp", tp_list, 1.0)):
+        if any(not (v >= low and np.isfinite(v)) for v in values):
+            raise ValueError(f"{name} must be finite and >= {low:g}, got {values}")
+    if base is None:
+        base = default_dp_controller(
+            schedule=case_study_schedule(), start=case_study_initial(), smooth=True
+        )
+    ts = jnp.arange(0.0, horizon + dt / 2, dt)
+    noise_ts = jnp.arange(0.0, horizon + 2.0, 1.0)
+    models = {"unloaded": reference_model(wire=False), "loaded": quasi_static_load_model()}
+    start = {c: initial_closed_loop_state(models[c], base) for c in set(cases)}
+    holds = {c: default_joint_hold(models[c], start[c].q[6:]) for c in set(cases)}
+    members, labels = [], []
+    for case in cases:
+        for seed in seeds:
+            for h in hs_list:
+                for t in tp_list:
+                    for heading in headings:
+                        env = reference_environment(seed, h, t, heading)
+                        key = jax.random.fold_in(jax.random.key(seed), 7)
+                        sigma = jnp.asarray(NOISE_SIGMA) * (1.0 if noise else 0.0)
+                        members.append(
+                            (
+                                models[case],
+                                env,
+                                start[case],
+                                holds[case],
+                                measurement_noise(key, noise_ts, sigma),
+                            )
+                        )
+                        labels.append(f"{case} seed {seed} Hs {h:g} m Tp {t:g} s from {heading:g}°")
+    stacked = [_stack([m[i] for m in members]) for i in range(5)]
+    models_b, envs_b, states_b, holds_b, noises_b = _canonical(tuple(stacked))
+    return Batch(models_b, envs_b, states_b, holds_b, noises_b, ts, base, tuple(labels))

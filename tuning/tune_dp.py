@@ -1,0 +1,223 @@
+"""Tune the DP PID and observer gains by gradient descent through the closed loop.
+
+The cost (`tuning.cost`) is averaged over a `vmap` batch of sea-state seeds and load
+cases. Mode "unloaded" tunes on the unloaded vessel, as the paper did; "robust" puts the
+loaded (quasi-static payload) and unloaded vessel in one batch. The tuner moves the
+unconstrained θ of `tuning.design`, so every step gives positive, stable gains. A step
+whose cost or gradient is not finite, or whose closed loop failed, is reported and
+undone, the step size halved, and the last good gains kept.
+
+Run: python -m tuning.tune_dp --mode unloaded --out results/tuning/dp_unloaded.json
+Then: vesselsim case-study --gains results/tuning/dp_unloaded.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from vesselsim.gains import Design, default_design, save_gains
+
+from .cost import DEFAULT_DT, CostWeights, batch_cost
+from .design import from_params, to_params
+from .scenarios import MODES, make_batch
+
+DEFAULT_WEIGHTS = CostWeights()
+TP = 8.0  # s: the design peak period of the observer's wave filter (MODEL.md §13)
+
+
+@dataclass
+class TuningResult:
+    """The tuned design, the default it started from and the history of the descent."""
+
+    design: Design
+    initial: Design
+    history: list[dict] = field(default_factory=list)
+    rejected: list[dict] = field(default_factory=list)
+
+
+def _finite(tree) -> bool:
+    return all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree_util.tree_leaves(tree))
+
+
+def tune(
+    mode: str = "unloaded",
+    seeds=(0, 1),
+    horizon: float = 300.0,
+    iterations: int = 20,
+    learning_rate: float = 0.05,
+    weights: CostWeights = DEFAULT_WEIGHTS,
+    initial: Design | None = None,
+    progress: bool = True,
+    dt: float = DEFAULT_DT,
+    batch=None,
+) -> TuningResult:
+    """Adam on θ over the batch of `mode` × `seeds`; returns the best design seen.
+
+    mode: "unloaded" or "robust"; seeds: sea-state seeds for tuning; horizon [s];
+    iterations >= 1; learning_rate > 0 (in θ, i.e. relative change of a gain per step);
+    dt: the fixed solver step [s]. batch: a prepared `make_batch(...)` (overrides mode,
+    seeds and horizon).
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
+    if not (isinstance(iterations, int) and iterations >= 1):
+        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    if not learning_rate > 0:
+        raise ValueError(f"learning_rate must be > 0, got {learning_rate}")
+    if batch is None:
+        batch = make_batch(MODES[mode], seeds, horizon)
+    initial = default_design() if initial is None else initial
+
+    def loss(th):
+        return batch_cost(from_params(th, TP), batch, weights, dt=dt)
+
+    value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
+    theta, history, rejected = descend(
+        value_and_grad, to_params(initial, TP), iterations, learning_rate, progress, mode
+    )
+    return TuningResult(from_params(theta, TP), initial, history, rejected)
+
+
+def descend(value_and_grad, theta, iterations, learning_rate, progress=True, name=""):
+    """Adam from `theta`; returns (best θ, history, rejected steps).
+
+    value_and_grad(θ) -> ((cost, aux), grad) with aux["ok"] (bool array) and aux["terms"].
+    A step with a non-finite cost or gradient, or a failed member, is reported on stderr
+    and undone: θ returns to the best good point and the step size is halved.
+    """
+    rate = learning_rate
+    optimiser = optax.adam(rate)
+    opt_state = optimiser.init(theta)
+    history, rejected = [], []
+    best = (np.inf, theta)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=iterations, unit="step", desc=f"tune {name}".strip())
+    for step in range(iterations):
+        tick = time.perf_counter()
+        (cost, aux), grad = value_and_grad(theta)
+        ok = bool(np.all(np.asarray(aux["ok"]))) and _finite((cost, grad))
+        record = {
+            "step": step,
+            "cost": float(cost),
+            "terms": {k: float(np.mean(v)) for k, v in aux["terms"].items()},
+            "wall_s": time.perf_counter() - tick,
+        }
+        if bar is not None:
+            bar.update(1)
+        if not ok:
+            rejected.append(record)
+            print(
+                f"tune: step {step}: cost {float(cost):.4g}, closed loop ok "
+                f"{np.asarray(aux['ok']).tolist()}: the step diverged; keeping the last good "
+                f"gains (cost {best[0]:.4g}) and halving the step to {rate / 2:.3g}",
+                file=sys.stderr,
+            )
+            theta = best[1]
+            rate /= 2.0
+            optimiser = optax.adam(rate)
+            opt_state = optimiser.init(theta)
+            continue
+        history.append(record)
+        if float(cost) < best[0]:
+            best = (float(cost), theta)
+        updates, opt_state = optimiser.update(grad, opt_state, theta)
+        theta = optax.apply_updates(theta, updates)
+        if bar is not None:
+            bar.set_postfix(cost=f"{float(cost):.4g}")
+    if bar is not None:
+        bar.close()
+    return best[1], history, rejected
+
+
+def evaluate(
+    designs: dict[str, Design], cases, seeds, horizon=300.0, dt=DEFAULT_DT, weights=DEFAULT_WEIGHTS
+):
+    """Cost and terms of each design on the batch `cases` × `seeds` (e.g. held-out seeds).
+
+    Returns {name: {"cost": mean J, "terms": {term: mean}, "per_member": [J, ...]}}.
+    """
+    batch = make_batch(cases, seeds, horizon)
+    out = {}
+    for name, design in designs.items():
+        cost, aux = batch_cost(design, batch, weights, dt=dt)
+        if not bool(np.all(np.asarray(aux["ok"]))):
+            raise RuntimeError(f"the closed loop of design {name!r} failed on {batch.labels}")
+        out[name] = {
+            "cost": float(cost),
+            "terms": {k: float(np.mean(v)) for k, v in aux["terms"].items()},
+            "per_member": np.asarray(aux["cost"]).tolist(),
+        }
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m tuning.tune_dp",
+        description="Tune the DP PID and observer gains through the closed-loop simulation.",
+    )
+    parser.add_argument("--mode", default="unloaded", choices=list(MODES))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="tuning seeds")
+    parser.add_argument(
+        "--heldout-seeds",
+        type=int,
+        nargs="+",
+        default=[100, 101],
+        help="seeds never seen in tuning, for the comparison with the defaults",
+    )
+    parser.add_argument("--horizon", type=float, default=300.0, help="cost horizon [s]")
+    parser.add_argument("--iterations", type=int, default=20)
+    parser.add_argument("--learning-rate", type=float, default=0.05)
+    parser.add_argument("--out", default="results/tuning/dp_gains.json", help="gains file")
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if set(args.seeds) & set(args.heldout_seeds):
+        print("tune_dp: error: --heldout-seeds must not repeat a tuning seed", file=sys.stderr)
+        return 2
+    if args.iterations < 1 or not args.learning_rate > 0 or not args.horizon > 0:
+        print(
+            "tune_dp: error: --iterations >= 1, --learning-rate > 0 and --horizon > 0 are required",
+            file=sys.stderr,
+        )
+        return 2
+    result = tune(args.mode, args.seeds, args.horizon, args.iterations, args.learning_rate)
+    cases = MODES[args.mode]
+    scores = evaluate(
+        {"default": result.initial, "tuned": result.design},
+        cases,
+        args.heldout_seeds,
+        args.horizon,
+    )
+    d, t = scores["default"], scores["tuned"]
+    margin = 1.0 - t["cost"] / d["cost"]
+    energy = t["terms"]["energy"] / d["terms"]["energy"] - 1.0
+    print(f"held-out seeds {args.heldout_seeds}, cases {list(cases)}:")
+    print(f"  cost   default {d['cost']:.4g}  tuned {t['cost']:.4g}  ({margin:+.1%} lower)")
+    print(f"  energy (mean power) change {energy:+.1%}")
+    info = {
+        "mode": args.mode,
+        "tuning_seeds": args.seeds,
+        "heldout": scores,
+        "history": result.history,
+        "rejected_steps": result.rejected,
+    }
+    path = save_gains(result.design, args.out, TP, info)
+    print(f"  wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
