@@ -46,9 +46,9 @@ def _newton():
 
 
 SOLVERS = {
-    "KenCarp4 IMEX, chord": (lambda: diffrax.KenCarp4(), 1e-4),
+    "KenCarp4 IMEX, chord (default)": (lambda: diffrax.KenCarp4(), 1e-4),
     "KenCarp3 IMEX, chord": (lambda: diffrax.KenCarp3(), 1e-4),
-    "KenCarp4 IMEX, Newton (default)": (lambda: diffrax.KenCarp4(root_finder=_newton()), 1e-4),
+    "KenCarp4 IMEX, Newton": (lambda: diffrax.KenCarp4(root_finder=_newton()), 1e-4),
 }
 # Newton for the reference: at tight tolerances the chord iteration keeps failing and
 # shrinking the step (a chord reference at rtol 1e-6 did not finish in 25 min).
