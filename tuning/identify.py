@@ -209,9 +209,9 @@ def _current_vector(current):
     return jnp.stack([speed * jnp.cos(towards), speed * jnp.sin(towards), 0.0])
 
 
-def build(params: dict) -> tuple[VesselModel, Environment]:
-    """The model and (calm-sea) environment of a full parameter dict (see truth_parameters)."""
-    base = reference_model(wire=False)
+def build(params: dict, base: VesselModel) -> tuple[VesselModel, Environment]:
+    """The model and (calm-sea) environment of a full parameter dict (see
+    truth_parameters), on `base` (the unloaded `reference_model`). Traceable."""
     hydro = eqx.tree_at(
         lambda h: (h.linear_damping, h.added_mass),
         base.hydro,
@@ -224,12 +224,13 @@ def build(params: dict) -> tuple[VesselModel, Environment]:
     return model, Environment(None, _current_vector(params["current"]))
 
 
-def excitation(t, amplitude=(4e5, 3e5, 2e7)):
+def excitation(t, amplitude=(1e5, 1e5, 1e6)):
     """A test thrust programme at the times t (T,) [s]: (T, 3) body-frame surge, sway
     force [N] and yaw moment [N·m].
 
     Sums of three sines per axis (periods 60–400 s), with the amplitudes given, so every
-    axis is excited in the band of its mass (accelerating) and of its damping (steady)."""
+    axis is excited in the band of its mass (accelerating) and of its damping (steady).
+    The default amplitudes move the reference vessel by some 10 m and 10°."""
     t = jnp.atleast_1d(jnp.asarray(t, dtype=float))
     periods = jnp.array([[400.0, 150.0, 60.0], [300.0, 120.0, 70.0], [350.0, 180.0, 80.0]])
     phases = jnp.array([[0.0, 1.0, 2.0], [0.5, 2.5, 1.5], [1.2, 0.3, 2.2]])
@@ -237,9 +238,9 @@ def excitation(t, amplitude=(4e5, 3e5, 2e7)):
     return jnp.asarray(amplitude)[None, :] * jnp.sum(waves, axis=-1) / 3.0
 
 
-def _simulate(params, ts, inputs, dt):
+def _simulate(params, base, ts, inputs, dt):
     """Outputs (T, 4) of the model: north, east [m], heading, roll [deg]."""
-    model, env = build(params)
+    model, env = build(params, base)
     mb = model.multibody
     guess = jnp.zeros(mb.n).at[6:].set(jnp.deg2rad(jnp.array([90.0, 30.0, 30.0])))
     q0 = _equilibrium_newton(model, guess)
@@ -260,22 +261,28 @@ def _simulate(params, ts, inputs, dt):
         model.hydro.g,
         model.hydro.added_mass_matrix(mb.n),
         solver=diffrax.Tsit5(),
+        rtol=1e-8,
+        atol=1e-8,
         dt=dt,
         max_steps=200_000,
+        # Forward mode: the Jacobian has a column per parameter (<= 9) and a row per
+        # sample (thousands), and Levenberg-Marquardt builds it with jvp.
+        adjoint=diffrax.ForwardMode(),
     )
     q = traj.q
     return jnp.stack([q[:, 0], q[:, 1], jnp.rad2deg(q[:, 5]), jnp.rad2deg(q[:, 3])], axis=1)
 
 
 def simulate_experiment(
-    duration=600.0, sample=1.0, noise=True, seed=0, params=None, dt=0.1
+    duration=600.0, sample=1.0, noise=True, seed=0, params=None, dt=None
 ) -> Measurements:
     """The thruster test simulated at `params` (default: the truth), sampled every
     `sample` s, with Gaussian measurement noise NOISE_SIGMA if `noise`."""
     params = truth_parameters() if params is None else params
     ts = jnp.arange(0.0, duration + sample / 2, sample)
     inputs = excitation(ts)
-    outputs = np.asarray(jax.jit(_simulate, static_argnums=3)(params, ts, inputs, dt))
+    base = reference_model(wire=False)
+    outputs = np.asarray(jax.jit(_simulate, static_argnums=4)(params, base, ts, inputs, dt))
     if noise:
         rng = np.random.default_rng(seed)
         outputs = outputs + rng.normal(size=outputs.shape) * NOISE_SIGMA
@@ -324,7 +331,7 @@ NAMES = {
 }
 
 
-def identify(data: Measurements, groups=GROUPS, initial=None, dt=0.1, max_steps=60) -> Fit:
+def identify(data: Measurements, groups=GROUPS, initial=None, dt=None, max_steps=60) -> Fit:
     """Levenberg–Marquardt fit of the parameter `groups` to `data`.
 
     initial: starting values (full dict like truth_parameters; default: the reference
@@ -345,9 +352,10 @@ def identify(data: Measurements, groups=GROUPS, initial=None, dt=0.1, max_steps=
     inputs = jnp.asarray(data.inputs)
     y = jnp.asarray(data.outputs)
     sigma = jnp.asarray(NOISE_SIGMA)
+    base = reference_model(wire=False)
 
     def residuals(theta, _):
-        sim = _simulate(_from_theta(theta, fixed), ts, inputs, dt)
+        sim = _simulate(_from_theta(theta, fixed), base, ts, inputs, dt)
         return ((sim - y) / sigma).ravel()
 
     theta0 = _to_theta(initial, groups)

@@ -175,6 +175,7 @@ def run_monte_carlo(
     chunk = min(chunk, size)
     args = _canonical((model, ctrl, state0, crane))
     pieces, steps, times = [], [], []
+    compile_s = 0.0
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -188,11 +189,13 @@ def run_monte_carlo(
             part = {k: np.concatenate([v, np.repeat(v[-1:], chunk - n)]) for k, v in part.items()}
         envs = _environments(part, heading)
         tick = time.perf_counter()
+        compiled_before = _compile_seconds[0]
         m, c, s0, cr = args
         stats, ok, nsteps = jax.block_until_ready(
             _batch_stats(m, envs, c, s0, cr, ts, settle, solver, rtol)
         )
         times.append(time.perf_counter() - tick)
+        compile_s += _compile_seconds[0] - compiled_before
         stats = {k: np.asarray(v)[:n] for k, v in stats.items()}
         stats["ok"] = np.asarray(ok)[:n]
         pieces.append(stats)
@@ -207,6 +210,7 @@ def run_monte_carlo(
     info = {
         "wall_time_s": wall,
         "solve_time_s": float(np.sum(times)),
+        "compile_time_s": compile_s,  # JAX tracing and compiling inside the solve calls
         "chunk": chunk,
         "members": size,
         "horizon_s": horizon,
@@ -215,17 +219,34 @@ def run_monte_carlo(
     return out, info
 
 
+_COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+_compile_seconds = [0.0]
+
+
+def _count_compile(event, duration, **_):
+    if event in _COMPILE_EVENTS:
+        _compile_seconds[0] += duration
+
+
+jax.monitoring.register_event_duration_secs_listener(_count_compile)
+
+
 def measure_real_time_factors(grid, horizon=300.0, settle=100.0, chunk=64, rtol=1e-4):
-    """The batch solved twice (the first compiles) and one member alone (twice), for the
-    aggregate and single-run real-time factors; returns (stats, info)."""
+    """One member alone, then the whole grid in chunks; returns (stats, info) with the
+    single-run and aggregate real-time factors (simulated s per wall s, compile time
+    excluded) and the compile time [s], read from JAX's tracing and compile events."""
     one = {k: v[:1] for k, v in grid.items()}
-    run_monte_carlo(one, horizon, settle, chunk=1, rtol=rtol, progress=False)
     _, single = run_monte_carlo(one, horizon, settle, chunk=1, rtol=rtol, progress=False)
-    _, first = run_monte_carlo(grid, horizon, settle, chunk=chunk, rtol=rtol, progress=False)
     stats, info = run_monte_carlo(grid, horizon, settle, chunk=chunk, rtol=rtol)
-    info["single_run_real_time_factor"] = horizon / single["solve_time_s"]
-    info["aggregate_real_time_factor"] = len(grid["seed"]) * horizon / info["solve_time_s"]
-    info["compile_time_s"] = first["solve_time_s"] - info["solve_time_s"]
+    run = info["solve_time_s"] - info["compile_time_s"]
+    single_run = single["solve_time_s"] - single["compile_time_s"]
+    info["single_run_real_time_factor"] = horizon / single_run
+    info["aggregate_real_time_factor"] = len(grid["seed"]) * horizon / run
+    info["single_run_compile_time_s"] = single["compile_time_s"]
     return stats, info
 
 

@@ -110,7 +110,7 @@ def make_batch(
     hs=SEA_HS,
     tp=SEA_TP,
     headings_deg=(0.0,),
-    noise: bool = True,
+    noise: bool = False,
     base: DPController | None = None,
 ) -> Batch:
     """Members (case, seed, Hs, Tp, heading) for every combination; the §13 manoeuvre.
@@ -118,7 +118,13 @@ def make_batch(
     cases: subset of ("unloaded", "loaded"); seeds: sea-state seeds (wave phases and
     measurement noise); horizon [s] from the start of the case study (the northward move
     starts at 100 s); dt: save step [s] of the cost; hs [m], tp [s]: scalars or sequences;
-    headings_deg: waves from [deg, compass]. base: the controller whose thrusters,
+    headings_deg: waves from [deg, compass]. noise: add position and heading sensor
+    noise (NOISE_SIGMA). It is off by default: with it on, the fixed-step cost was measured
+    to jump by up to 1e-3 of its value for a 5e-5 change in a gain (a line scan), so
+    neither finite differences nor the descent see a smooth function; without it the
+    cost is smooth and jax.grad matches central differences to 1e-6. The sea state is
+    still the disturbance, and the observer still filters the wave motion out of the
+    position it is given. base: the controller whose thrusters,
     reference model and schedule are used (default: `default_dp_controller` with the §13
     schedule, smooth saturations for gradients).
     """

@@ -23,13 +23,15 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vesselsim.gains import Design, default_design, save_gains
+from vesselsim.gains import Design, default_design, load_gains, save_gains
 
 from .cost import DEFAULT_DT, CostWeights, batch_cost
 from .design import from_params, to_params
-from .scenarios import MODES, make_batch
+from .scenarios import CASES, MODES, make_batch
 
 DEFAULT_WEIGHTS = CostWeights()
+# s: fixed step with the load at the tip (dt = 0.05 s diverged there, 0.02 s did not).
+LOADED_DT = 0.02
 TP = 8.0  # s: the design peak period of the observer's wave filter (MODEL.md §13)
 
 
@@ -179,11 +181,67 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--iterations", type=int, default=20)
     parser.add_argument("--learning-rate", type=float, default=0.05)
     parser.add_argument("--out", default="results/tuning/dp_gains.json", help="gains file")
+    parser.add_argument(
+        "--initial",
+        default=None,
+        metavar="FILE",
+        help="start from these gains (default: the pole-placement and observer-recipe defaults)",
+    )
+    parser.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help=f"fixed solver step [s] (default {DEFAULT_DT:g}; robust {LOADED_DT:g}: the load "
+        "at the crane tip makes the crane modes faster)",
+    )
+    parser.add_argument(
+        "--evaluate",
+        nargs="+",
+        metavar="FILE",
+        default=None,
+        help="no tuning: compare these gains files with the defaults on --heldout-seeds "
+        "and --cases",
+    )
+    parser.add_argument(
+        "--cases",
+        nargs="+",
+        default=None,
+        choices=list(CASES),
+        help="cases for --evaluate (default: those of --mode)",
+    )
     return parser
+
+
+def compare(files, cases, seeds, horizon) -> dict:
+    """Held-out cost of the defaults and of each gains file; prints a table."""
+    designs = {"default": default_design()}
+    designs.update({str(f): load_gains(f, TP) for f in files})
+    dt = LOADED_DT if "loaded" in cases else DEFAULT_DT
+    scores = evaluate(designs, cases, seeds, horizon, dt=dt)
+    base = scores["default"]
+    print(f"held-out seeds {list(seeds)}, cases {list(cases)}, {horizon:g} s:")
+    print(
+        f"  {'gains':40s} {'cost':>8s} {'vs default':>10s} {'energy':>8s} {'pos m²':>8s} "
+        f"{'head deg²':>9s} {'rate':>8s}"
+    )
+    for name, sc in scores.items():
+        t = sc["terms"]
+        print(
+            f"  {name:40s} {sc['cost']:8.4f} {sc['cost'] / base['cost'] - 1:+10.1%} "
+            f"{t['energy']:8.4f} {t['position']:8.4f} {t['heading']:9.4f} {t['thrust_rate']:8.4f}"
+        )
+    return scores
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.evaluate:
+        try:
+            compare(args.evaluate, args.cases or MODES[args.mode], args.heldout_seeds, args.horizon)
+        except ValueError as err:
+            print(f"tune_dp: error: {err}", file=sys.stderr)
+            return 2
+        return 0
     if set(args.seeds) & set(args.heldout_seeds):
         print("tune_dp: error: --heldout-seeds must not repeat a tuning seed", file=sys.stderr)
         return 2

@@ -1,0 +1,69 @@
+"""Gradients of the closed-loop tuning cost (slow: each compiles a 300 s adjoint solve).
+
+jax.grad of the batch cost with respect to every tuned gain (the θ of `tuning.design`,
+18 numbers) against central finite differences, on the 300 s horizon; and vmap of grad
+over a batch against a Python loop over its members.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from tuning.cost import CostWeights, batch_cost, member_cost
+from tuning.design import from_params, to_params
+from tuning.scenarios import make_batch
+from vesselsim.gains import default_design
+
+pytestmark = pytest.mark.slow
+TP = 8.0
+DT = 0.05
+# member_cost's weights, rtol, atol, fixed step and max_steps.
+_OPTIONS = (CostWeights(), 1e-6, 1e-6, DT, 200_000)
+
+
+def test_grad_matches_central_differences_on_300_s():
+    batch = make_batch(("unloaded",), seeds=(0,), horizon=300.0)
+    theta0 = to_params(default_design(), TP)
+
+    def cost(theta):
+        return batch_cost(from_params(theta, TP), batch, dt=DT)[0]
+
+    grad = jax.jit(jax.grad(cost))(theta0)
+    value = jax.jit(cost)
+    h = 1e-4
+    scale = max(float(jnp.max(jnp.abs(g))) for g in grad.values())
+    worst = 0.0
+    for name in theta0:
+        for i in range(3):
+            step = {k: jnp.zeros(3) for k in theta0}
+            step[name] = step[name].at[i].set(h)
+            plus = jax.tree_util.tree_map(jnp.add, theta0, step)
+            minus = jax.tree_util.tree_map(jnp.subtract, theta0, step)
+            fd = (float(value(plus)) - float(value(minus))) / (2 * h)
+            g = float(grad[name][i])
+            # Relative to the component, with a floor at 1e-4 of the largest component
+            # (for gains the cost barely depends on, FD's own rounding dominates).
+            rel = abs(g - fd) / max(abs(fd), 1e-4 * scale)
+            print(f"{name}[{i}]: grad {g:+.6e}  central difference {fd:+.6e}  rel {rel:.1e}")
+            worst = max(worst, rel)
+    assert worst <= 1e-3
+
+
+def test_vmap_of_grad_equals_a_loop_over_the_batch():
+    batch = make_batch(("unloaded", "loaded"), seeds=(0, 1), horizon=60.0)
+    design = default_design()
+    members = (batch.models, batch.envs, batch.states, batch.holds, batch.noises)
+
+    def grad_one(d, member):
+        return jax.grad(lambda d: member_cost(d, member, batch.ts, batch.base, *_OPTIONS)[0])(d)
+
+    batched = jax.jit(jax.vmap(grad_one, in_axes=(None, 0)))(design, members)
+    single = jax.jit(grad_one)
+    for b in range(batch.size):
+        member = jax.tree_util.tree_map(lambda x, b=b: x[b], members)
+        looped = single(design, member)
+        for a, c in zip(
+            jax.tree_util.tree_leaves(looped), jax.tree_util.tree_leaves(batched), strict=True
+        ):
+            np.testing.assert_allclose(c[b], a, rtol=1e-9, atol=1e-12 * float(jnp.max(jnp.abs(a))))
