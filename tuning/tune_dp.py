@@ -251,14 +251,40 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return 2
-    result = tune(args.mode, args.seeds, args.horizon, args.iterations, args.learning_rate)
-    cases = MODES[args.mode]
-    scores = evaluate(
-        {"default": result.initial, "tuned": result.design},
-        cases,
-        args.heldout_seeds,
+    dt = args.dt or (LOADED_DT if "loaded" in MODES[args.mode] else DEFAULT_DT)
+    try:
+        initial = load_gains(args.initial, TP) if args.initial else None
+    except ValueError as err:
+        print(f"tune_dp: error: --initial: {err}", file=sys.stderr)
+        return 2
+    result = tune(
+        args.mode,
+        args.seeds,
         args.horizon,
+        args.iterations,
+        args.learning_rate,
+        initial=initial,
+        dt=dt,
     )
+    if not result.history:
+        print(
+            "tune_dp: error: no step had a finite cost and a closed loop that solved; "
+            "try a smaller --dt or other --initial gains",
+            file=sys.stderr,
+        )
+        return 1
+    cases = MODES[args.mode]
+    try:
+        scores = evaluate(
+            {"default": default_design(), "tuned": result.design},
+            cases,
+            args.heldout_seeds,
+            args.horizon,
+            dt=dt,
+        )
+    except RuntimeError as err:
+        print(f"tune_dp: error: on the held-out seeds: {err}", file=sys.stderr)
+        return 1
     d, t = scores["default"], scores["tuned"]
     margin = 1.0 - t["cost"] / d["cost"]
     energy = t["terms"]["energy"] / d["terms"]["energy"] - 1.0
