@@ -265,9 +265,6 @@ def _simulate(params, base, ts, inputs, dt):
         atol=1e-8,
         dt=dt,
         max_steps=200_000,
-        # Forward mode: the Jacobian has a column per parameter (<= 9) and a row per
-        # sample (thousands), and Levenberg-Marquardt builds it with jvp.
-        adjoint=diffrax.ForwardMode(),
     )
     q = traj.q
     return jnp.stack([q[:, 0], q[:, 1], jnp.rad2deg(q[:, 5]), jnp.rad2deg(q[:, 3])], axis=1)
