@@ -115,8 +115,3 @@ def batch_cost(
 
     cost, terms, ok = jax.vmap(one)(members)
     return jnp.mean(cost), {"cost": cost, "terms": terms, "ok": ok}
-
-
-def batch_value_and_grad(design, batch, weights=CostWeights(), **options):
-    """(J, aux), dJ/d(design) for the batch; see `batch_cost`."""
-    return eqx.filter_value_and_grad(batch_cost, has_aux=True)(design, batch, weights, **options)
