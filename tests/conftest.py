@@ -5,6 +5,7 @@ VESSELSIM_CACHE_DIR), so a notebook that runs a solve a test already compiled sk
 As the `vesselsim` command does, the tests run with EQX_ON_ERROR=nan (set before equinox
 is imported): JAX caches no program with equinox's host-callback checks
 (tests/test_cli_cache.py), and solve failures are read from diffrax's result codes.
+The XLA:CPU flags of `vesselsim._xla_flags` (an intermittent runtime hang) are set first.
 """
 
 import os
@@ -12,7 +13,11 @@ import tempfile
 
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 
-import jax
+from vesselsim._xla_flags import add_safe_cpu_flags  # noqa: E402
+
+add_safe_cpu_flags()  # before any computation; notebook kernels inherit it
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")

@@ -6,11 +6,19 @@ millimetre wire stretches, and implicit solves of the stiff wire fail in float32
 The public names below load their submodule on first use (PEP 562). That keeps
 `vesselsim --help` quick, and lets the command line choose equinox's runtime-error mode
 before equinox is imported (see `vesselsim.cli.console_main`).
+
+Importing vesselsim also sets two XLA:CPU flags that avoid an intermittent hang of the CPU
+runtime in jaxlib 0.10.2 (see `vesselsim._xla_flags`); they take effect when vesselsim is
+imported before the first JAX computation.
 """
 
 import importlib as _importlib
 
-import jax as _jax
+from vesselsim._xla_flags import add_safe_cpu_flags as _add_safe_cpu_flags
+
+_add_safe_cpu_flags()
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
