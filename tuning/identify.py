@@ -68,6 +68,18 @@ INPUTS = COLUMNS[5:8]
 NOISE_SIGMA = np.array([0.05, 0.05, 0.05, 0.01])  # m, m, deg, deg
 GROUPS = ("damping", "added_mass", "payload", "current")
 DOF = np.array([0, 1, 5])  # surge, sway, yaw in the 6-DOF vessel vectors
+# The solves. The held crane joints are stiff: explicit Tsit5 is held to 0.025 s steps by
+# stability whatever the tolerance (12005 steps over 300 s at rtol 1e-6, 12695 at 1e-9).
+# - Simulated data come from Tsit5 at rtol 1e-9: a tight solve, and not the fit's own.
+# - The fit's model is the implicit Kvaerno5 at a fixed 1 s step (Newton at 1e-6): 4×
+#   faster than Tsit5, and a fixed step makes the residuals smooth in the parameters, so
+#   Levenberg–Marquardt converges instead of stalling on the step-size controller's
+#   noise (it did, at a cost of 3e-4 with adaptive steps). Measured over the 300 s test
+#   against the data solve: within 8.4e-5 m, 5.7e-5° heading and 3.7e-6° roll, far below
+#   the measurement noise NOISE_SIGMA.
+DATA_SOLVER, DATA_RTOL = diffrax.Tsit5(), 1e-9
+FIT_SOLVER = diffrax.Kvaerno5(root_finder=optx.Newton(rtol=1e-6, atol=1e-6))
+FIT_DT = 1.0
 
 
 @dataclass(frozen=True)
@@ -238,8 +250,9 @@ def excitation(t, amplitude=(1e5, 1e5, 1e6)):
     return jnp.asarray(amplitude)[None, :] * jnp.sum(waves, axis=-1) / 3.0
 
 
-def _simulate(params, base, ts, inputs, dt):
-    """Outputs (T, 4) of the model: north, east [m], heading, roll [deg]."""
+def _simulate(params, base, ts, inputs, solver, rtol, dt):
+    """Outputs (T, 4) of the model: north, east [m], heading, roll [deg]; `dt` [s] a
+    fixed step or None (adaptive at `rtol`)."""
     model, env = build(params, base)
     mb = model.multibody
     guess = jnp.zeros(mb.n).at[6:].set(jnp.deg2rad(jnp.array([90.0, 30.0, 30.0])))
@@ -260,26 +273,30 @@ def _simulate(params, base, ts, inputs, dt):
         None,
         model.hydro.g,
         model.hydro.added_mass_matrix(mb.n),
-        solver=diffrax.Tsit5(),
-        rtol=1e-8,
-        atol=1e-8,
+        solver=solver,
+        rtol=rtol,
+        atol=rtol,
         dt=dt,
         max_steps=200_000,
+        # Forward mode: the Jacobian has a column per parameter (<= 9) and a row per
+        # sample (thousands), and Levenberg-Marquardt builds it with jvp.
+        adjoint=diffrax.ForwardMode(),
     )
     q = traj.q
     return jnp.stack([q[:, 0], q[:, 1], jnp.rad2deg(q[:, 5]), jnp.rad2deg(q[:, 3])], axis=1)
 
 
 def simulate_experiment(
-    duration=600.0, sample=1.0, noise=True, seed=0, params=None, dt=None
+    duration=300.0, sample=1.0, noise=True, seed=0, params=None
 ) -> Measurements:
     """The thruster test simulated at `params` (default: the truth), sampled every
-    `sample` s, with Gaussian measurement noise NOISE_SIGMA if `noise`."""
+    `sample` s, with Gaussian measurement noise NOISE_SIGMA if `noise` (DATA_SOLVER)."""
     params = truth_parameters() if params is None else params
     ts = jnp.arange(0.0, duration + sample / 2, sample)
     inputs = excitation(ts)
     base = reference_model(wire=False)
-    outputs = np.asarray(jax.jit(_simulate, static_argnums=4)(params, base, ts, inputs, dt))
+    simulate = jax.jit(lambda p: _simulate(p, base, ts, inputs, DATA_SOLVER, DATA_RTOL, None))
+    outputs = np.asarray(simulate(params))
     if noise:
         rng = np.random.default_rng(seed)
         outputs = outputs + rng.normal(size=outputs.shape) * NOISE_SIGMA
@@ -328,12 +345,15 @@ NAMES = {
 }
 
 
-def identify(data: Measurements, groups=GROUPS, initial=None, dt=None, max_steps=60) -> Fit:
+def identify(
+    data: Measurements, groups=GROUPS, initial=None, dt=FIT_DT, max_steps=60, progress=True
+) -> Fit:
     """Levenberg–Marquardt fit of the parameter `groups` to `data`.
 
     initial: starting values (full dict like truth_parameters; default: the reference
     values scaled by 0.7 for the positive parameters and a current of 0.1 m/s towards
     150°, i.e. a poor first guess). Parameters not in `groups` stay at the reference.
+    progress: print the cost of each Levenberg–Marquardt step.
     """
     data = check_measurements(data)
     groups = tuple(groups)
@@ -352,11 +372,12 @@ def identify(data: Measurements, groups=GROUPS, initial=None, dt=None, max_steps
     base = reference_model(wire=False)
 
     def residuals(theta, _):
-        sim = _simulate(_from_theta(theta, fixed), base, ts, inputs, dt)
+        sim = _simulate(_from_theta(theta, fixed), base, ts, inputs, FIT_SOLVER, 1e-6, dt)
         return ((sim - y) / sigma).ravel()
 
     theta0 = _to_theta(initial, groups)
-    solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8)
+    verbose = _print_step if progress else False
+    solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8, verbose=verbose)
     sol = optx.least_squares(jax.jit(residuals), solver, theta0, max_steps=max_steps, throw=False)
     theta = sol.value
     flat0, unravel = ravel_pytree(theta)
@@ -386,6 +407,18 @@ def identify(data: Measurements, groups=GROUPS, initial=None, dt=None, max_steps
         rss,
         n - p,
         bool(sol.result == optx.RESULTS.successful),
+    )
+
+
+def _print_step(**info):
+    """One line per Levenberg–Marquardt step (optimistix's verbose hook, inside jit)."""
+    jax.debug.print(
+        "identify: step {} ({} accepted): cost {:.6g}, best {:.6g}, trust step {:.3g}",
+        info["num_steps"][1],
+        info["accepted_steps"][1],
+        info["loss_this_step"][1],
+        info["loss_last_accepted_step"][1],
+        info["step_size"][1],
     )
 
 
@@ -427,7 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
         "default: simulate the test",
     )
     parser.add_argument("--groups", nargs="+", default=list(GROUPS), choices=list(GROUPS))
-    parser.add_argument("--duration", type=float, default=600.0, help="simulated test [s]")
+    parser.add_argument("--duration", type=float, default=300.0, help="simulated test [s]")
     parser.add_argument("--no-noise", action="store_true", help="simulate without noise")
     parser.add_argument("--seed", type=int, default=0, help="noise seed")
     parser.add_argument("--save-data", default=None, help="write the simulated test here")

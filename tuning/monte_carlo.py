@@ -318,7 +318,10 @@ def figure_operability(rows, limits: Limits):
     dirs = sorted({r["relative_deg"] for r in rows})
     hs = sorted({r["hs"] for r in rows})
     tp = sorted({r["tp"] for r in rows})
-    fig, axes = plt.subplots(1, len(dirs), figsize=(4.2 * len(dirs), 3.6), squeeze=False)
+    # Constrained layout keeps the colour bar and its label inside the figure.
+    fig, axes = plt.subplots(
+        1, len(dirs), figsize=(4.2 * len(dirs) + 1.4, 3.9), squeeze=False, layout="constrained"
+    )
     image = None
     for ax, d in zip(axes[0], dirs, strict=True):
         grid = np.full((len(hs), len(tp)), np.nan)
@@ -343,7 +346,7 @@ def figure_operability(rows, limits: Limits):
         ax.set_ylabel("Hs [m]")
         ax.set_title(f"waves {d:g}° off the bow")
     fig.colorbar(
-        image, ax=axes[0].tolist(), label="utilisation (worst of roll, tension, footprint)"
+        image, ax=axes[0].tolist(), label="utilisation\n(worst of roll, tension, footprint)"
     )
     fig.suptitle(
         f"Operability of the lift: roll ≤ {limits.max_roll_deg:g}°, tension ≤ "

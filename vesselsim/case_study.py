@@ -84,13 +84,16 @@ def run_case_study(
     dp: DPController | None = None,
     rtol: float = 1e-4,
     atol: float = 1e-4,
+    crane_design=None,
 ) -> CaseStudyResult:
     """Run the case study; returns the runs and the summary (see `summarise`).
 
     cases: any of "loaded", "unloaded". duration [s], seed (sea-state phases), hs [m],
     tp [s], heading_deg: waves from [deg, compass], dt: save interval [s]. dp: the DP
     controller (default: `default_dp_controller` with the §13 schedule). rtol, atol: the
-    solver tolerances (KenCarp4 IMEX, wire implicit).
+    solver tolerances (KenCarp4 IMEX, wire implicit). crane_design: a
+    `vesselsim.crane_gains.CraneDesign` for the crane drives and reference model (default:
+    `default_crane_controller`'s gains).
     """
     cases = tuple(cases)
     _check_inputs(cases, duration, hs, tp, dt)
@@ -103,6 +106,12 @@ def run_case_study(
     # Tuned on the unloaded case: the crane gains come from the unloaded static pose.
     q_unloaded = initial_closed_loop_state(reference_model(wire=0.0), dp).q
     crane = default_crane_controller(models[0].multibody, q_unloaded[6:])
+    if crane_design is not None:
+        from .crane_gains import apply_crane_design, check_crane_design, joint_inertia
+
+        check_crane_design(crane_design, crane.setpoint.shape[0])
+        inertia = joint_inertia(models[0].multibody, crane.setpoint)
+        crane = apply_crane_design(crane_design, crane, inertia)
     states = [initial_closed_loop_state(m, dp, None, crane) for m in models]
     stack = lambda *xs: jnp.stack(xs)  # noqa: E731
     model_b = jax.tree_util.tree_map(stack, *models)

@@ -172,8 +172,25 @@ def run_case_study_command(args) -> dict:
         )
         dp = apply_design(design, base)
         print(f"  DP and observer gains from {args.gains}")
+    crane_design = None
+    if args.crane_gains is not None:
+        from .crane_gains import load_crane_gains
+
+        try:
+            crane_design = load_crane_gains(args.crane_gains)
+        except ValueError as err:
+            raise UserError(f"--crane-gains: {err}") from None
+        print(f"  crane drive and reference-model gains from {args.crane_gains}")
     result = case_study.run_case_study(
-        cases, args.duration, args.seed, args.hs, args.tp, args.heading, progress=True, dp=dp
+        cases,
+        args.duration,
+        args.seed,
+        args.hs,
+        args.tp,
+        args.heading,
+        progress=True,
+        dp=dp,
+        crane_design=crane_design,
     )
     paths = case_study_io.write_results(result, out)
     print(case_study_io.format_summary_table(result.summary))
@@ -220,6 +237,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="DP and observer gains file (JSON, from python -m tuning.tune_dp); default: "
         "the pole-placement and observer-recipe gains",
+    )
+    case.add_argument(
+        "--crane-gains",
+        default=None,
+        metavar="FILE",
+        help="crane drive and reference-model gains file (JSON, from python -m "
+        "tuning.tune_crane); default: the pole-placement crane gains",
     )
     demo = sub.add_parser("demo", help="free-floating vessel + crane; prints energy drift")
     demo.add_argument("--duration", type=float, default=60.0, help="simulated time [s]")

@@ -82,13 +82,16 @@ def solve_multibody(
     dt: float | None = None,
     max_steps: int = 1_000_000,
     throw: bool = False,
+    adjoint: diffrax.AbstractAdjoint | None = None,
 ) -> Trajectory:
     """Pure, jittable, differentiable solve from ts[0] to ts[-1], saving at every ts.
 
     `g` [m/s²] adds the weight of every body (0 for none); `added_mass` (n, n) joins the
     IC-field, so p = (B + B_A) ω and the kinetic energy includes it. Steps are adaptive (rtol, atol)
     unless a fixed step `dt` [s] is given. No checks on the result unless `throw`;
-    `simulate_multibody` is the checked entry point.
+    `simulate_multibody` is the checked entry point. adjoint: how diffrax differentiates
+    the solve (default: reverse mode, checkpointed); `diffrax.ForwardMode()` for jax.jvp
+    and jacfwd, cheaper when the outputs outnumber the parameters.
     """
     solver = diffrax.Tsit5() if solver is None else solver
     if dt is None:
@@ -109,6 +112,7 @@ def solve_multibody(
         stepsize_controller=controller,
         max_steps=max_steps,
         throw=throw,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
     q, p = sol.ys
     omega = jax.vmap(lambda qq, pp: jnp.linalg.solve(inertia(qq), pp))(q, p)

@@ -1,4 +1,4 @@
-"""Identification through the simulator (slow: each fit runs dozens of 600 s solves)."""
+"""Identification through the simulator (slow: each fit compiles for minutes and runs dozens of 300 s solves)."""
 
 import numpy as np
 import pytest
@@ -14,13 +14,13 @@ def _truth(groups):
 
 
 def test_noise_free_data_give_the_parameters_to_one_percent():
-    fit = identify(simulate_experiment(600.0, noise=False), GROUPS)
+    fit = identify(simulate_experiment(300.0, noise=False), GROUPS)
     assert fit.success
     np.testing.assert_allclose(fit.estimate, _truth(GROUPS), rtol=1e-2)
 
 
 def test_with_noise_the_truth_is_within_three_standard_errors():
-    fit = identify(simulate_experiment(600.0, noise=True, seed=3), GROUPS)
+    fit = identify(simulate_experiment(300.0, noise=True, seed=3), GROUPS)
     z = (fit.estimate - _truth(GROUPS)) / fit.std_error
     assert np.all(np.abs(z) < 3.5), z
     # The noise model is right, so the residual variance is about 1 per degree of freedom.

@@ -1,8 +1,9 @@
-"""Gradients of the closed-loop tuning cost (slow: each compiles a 300 s adjoint solve).
+"""Gradients of the closed-loop tuning costs (slow: each compiles an adjoint solve).
 
 jax.grad of the batch cost with respect to every tuned gain (the θ of `tuning.design`,
 18 numbers) against central finite differences, on the 300 s horizon; and vmap of grad
-over a batch against a Python loop over its members.
+over a batch against a Python loop over its members; the crane tuner's cost (12 θ) on
+a 20 s horizon against central differences.
 """
 
 import jax
@@ -18,8 +19,8 @@ from vesselsim.gains import default_design
 pytestmark = pytest.mark.slow
 TP = 8.0
 DT = 0.05
-# member_cost's weights, rtol, atol, fixed step and max_steps.
-_OPTIONS = (CostWeights(), 1e-6, 1e-6, DT, 200_000)
+# member_cost's weights, rtol, atol, fixed step and max_steps; 0.02 s: loaded members.
+_OPTIONS = (CostWeights(), 1e-6, 1e-6, 0.02, 200_000)
 
 
 def test_grad_matches_central_differences_on_300_s():
@@ -63,7 +64,41 @@ def test_vmap_of_grad_equals_a_loop_over_the_batch():
     for b in range(batch.size):
         member = jax.tree_util.tree_map(lambda x, b=b: x[b], members)
         looped = single(design, member)
+        assert all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree_util.tree_leaves(looped))
+        assert any(bool(jnp.any(x != 0)) for x in jax.tree_util.tree_leaves(looped))
         for a, c in zip(
             jax.tree_util.tree_leaves(looped), jax.tree_util.tree_leaves(batched), strict=True
         ):
             np.testing.assert_allclose(c[b], a, rtol=1e-9, atol=1e-12 * float(jnp.max(jnp.abs(a))))
+
+
+def test_crane_cost_grad_matches_central_differences():
+    """The crane tuner's cost (loaded, full wire, KenCarp4 at a fixed step), its
+    horizon cut to 20 s (the move itself): jax.grad w.r.t. all 12 θ against central
+    differences."""
+    from tuning import tune_crane
+    from vesselsim.crane_gains import default_crane_design
+
+    batch = tune_crane.make_crane_batch((0,), 20.0)
+    theta0 = tune_crane.to_params(default_crane_design())
+
+    def cost(theta):
+        return tune_crane.batch_cost(tune_crane.from_params(theta), batch)[0]
+
+    grad = jax.jit(jax.grad(cost))(theta0)
+    value = jax.jit(cost)
+    h = 1e-4
+    scale = max(float(jnp.max(jnp.abs(g))) for g in grad.values())
+    worst = 0.0
+    for name in theta0:
+        for i in range(3):
+            step = {k: jnp.zeros(3) for k in theta0}
+            step[name] = step[name].at[i].set(h)
+            plus = jax.tree_util.tree_map(jnp.add, theta0, step)
+            minus = jax.tree_util.tree_map(jnp.subtract, theta0, step)
+            fd = (float(value(plus)) - float(value(minus))) / (2 * h)
+            g = float(grad[name][i])
+            rel = abs(g - fd) / max(abs(fd), 1e-4 * scale)
+            print(f"{name}[{i}]: grad {g:+.6e}  central difference {fd:+.6e}  rel {rel:.1e}")
+            worst = max(worst, rel)
+    assert worst <= 1e-3

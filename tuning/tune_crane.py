@@ -1,0 +1,313 @@
+"""Tune the crane drive (PI + computed torque) and reference-model gains on the loaded case.
+
+The scenario: the loaded vessel of the case study (the lumped wire and the submerged
+payload on the crane tip) keeps station under the default DP in the reference sea while
+the crane moves from the reference pose to a new set-point (`MOVE_DEG`: slew, luff, jib).
+The DP tuner's quasi-static load (a point mass fixed at the tip) will not do here: it
+makes the load part of the jib's inertia, some 30× the jib's own, and the drive gains
+placed on the crane's inertia go unstable on it (measured: the jib swung through 180° in
+a minute), while the real load hangs on the wire as a force the drives feed forward. The
+solve is KenCarp4 IMEX (the wire implicit) at a fixed step, so the cost is a smooth
+function of the gains.
+The cost of one member, over [0, T] sampled every Δt:
+
+    J = w_setpoint · mean Σⱼ ((q_j − q_r,j) / 1°)²            distance to the set-point
+      + w_tracking · mean Σⱼ ((q_j − q_cd,j) / 0.1°)²         following the reference model
+      + w_torque_rate · mean Σⱼ (Δτ_j/Δt / (B_jj · 1 rad/s²))² · 1 s²   drive torque rate
+
+with q_r the set-point, q_cd the reference model's output, τ the drive torques and B_jj
+each joint's inertia. The first term rewards a quick move (a faster reference model),
+the second punishes lag, overshoot and the sway the waves put into the joints, the third
+drive chatter. The batch cost is the mean over sea-state seeds; the descent, the
+divergence guard and the held-out comparison are those of `tuning.tune_dp`.
+
+Run: python -m tuning.tune_crane --out results/tuning/crane_gains.json
+Then: vesselsim case-study --crane-gains results/tuning/crane_gains.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from vesselsim.closed_loop import (
+    ClosedLoopState,
+    DPController,
+    default_dp_controller,
+    initial_closed_loop_state,
+    solve_closed_loop,
+)
+from vesselsim.crane_gains import (
+    CraneDesign,
+    apply_crane_design,
+    check_crane_design,
+    default_crane_design,
+    joint_inertia,
+    load_crane_gains,
+    save_crane_gains,
+)
+from vesselsim.crane_wire import CraneController, default_crane_controller
+from vesselsim.dp_runs import reference_environment
+from vesselsim.hydro import Environment
+from vesselsim.simulate import _canonical
+from vesselsim.system import VesselModel, reference_model
+
+from .design import _logit
+from .tune_dp import TuningResult, descend
+
+MOVE_DEG = (20.0, -5.0, 5.0)  # set-point change of slew, luff, jib [deg]
+# s, the fixed KenCarp4 step. Newton iterations: at a fixed step the chord's frozen
+# Jacobian diverged within 0.5 s (there is no rejected step to recover from); 0.05 s
+# diverged; adaptive steps at rtol 1e-4 averaged 0.03 s.
+DEFAULT_DT = 0.02
+DEFAULT_HORIZON = 40.0  # s: the move takes ~12 s, then the crane holds in the waves
+
+
+@dataclass(frozen=True)
+class CraneWeights:
+    """Weights of the three cost terms (see the module docstring)."""
+
+    setpoint: float = 1.0
+    tracking: float = 1.0
+    torque_rate: float = 1.0
+
+
+class CraneBatch(eqx.Module):
+    """B members (sea-state seeds) of the loaded crane move; array leaves lead with B.
+
+    models, envs, states: as in `tuning.scenarios.Batch`, with the wire; cranes: the default
+    `CraneController` per member; inertia: (B, k) B_jj [kg·m²]; ts: (T,) [s]; dp: the DP
+    controller shared by all; labels: B strings.
+    """
+
+    models: VesselModel
+    envs: Environment
+    states: ClosedLoopState
+    cranes: CraneController
+    inertia: jax.Array
+    ts: jax.Array
+    dp: DPController
+    labels: tuple[str, ...] = eqx.field(static=True)
+
+
+def make_crane_batch(seeds=(0,), horizon: float = DEFAULT_HORIZON, dt: float = 0.5) -> CraneBatch:
+    """The loaded crane move in the reference sea for each seed; cost saved every `dt` s.
+
+    The drive gains are placed on the unloaded crane's inertia at the set-point, as the
+    case study places them (`vesselsim.case_study`), so a tuned design carries over to
+    `vesselsim case-study --crane-gains` unchanged.
+    """
+    if not horizon > 0 or not dt > 0 or dt > horizon:
+        raise ValueError(f"horizon and dt must be > 0 s with dt <= horizon, got {horizon}, {dt}")
+    seeds = [int(s) for s in np.atleast_1d(seeds)]
+    dp = default_dp_controller(smooth=True)
+    model = reference_model(wire=True)
+    q0 = initial_closed_loop_state(model, dp).q
+    setpoint = q0[6:] + jnp.deg2rad(jnp.asarray(MOVE_DEG))
+    # The wire is not part of the multibody: this is the unloaded crane's inertia.
+    crane = default_crane_controller(model.multibody, setpoint, smooth=True)
+    state = initial_closed_loop_state(model, dp, q0, crane)
+    inertia = joint_inertia(model.multibody, setpoint)
+    members = [(model, reference_environment(s), state, crane, inertia) for s in seeds]
+    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *members)
+    models, envs, states, cranes, inertias = _canonical(stacked)
+    ts = jnp.arange(0.0, horizon + dt / 2, dt)
+    labels = tuple(f"loaded crane move, seed {s}" for s in seeds)
+    return CraneBatch(models, envs, states, cranes, inertias, ts, dp, labels)
+
+
+def to_params(design: CraneDesign) -> dict:
+    """θ of `design`: logs of the positive numbers, r = 2ζ·sigmoid(θ)."""
+    check_crane_design(design)
+    return {
+        "log_omega_n": jnp.log(design.omega_n),
+        "log_zeta": jnp.log(design.zeta),
+        "logit_integral": _logit(design.integral_ratio / (2.0 * design.zeta)),
+        "log_reference_omega": jnp.log(design.reference_omega),
+    }
+
+
+def from_params(theta: dict) -> CraneDesign:
+    """The design of θ: positive and inside r < 2ζ for any θ."""
+    zeta = jnp.exp(theta["log_zeta"])
+    return CraneDesign(
+        omega_n=jnp.exp(theta["log_omega_n"]),
+        zeta=zeta,
+        integral_ratio=2.0 * zeta * jax.nn.sigmoid(theta["logit_integral"]),
+        reference_omega=jnp.exp(theta["log_reference_omega"]),
+    )
+
+
+def member_terms(run, crane, inertia, ts) -> dict[str, jax.Array]:
+    """The three cost terms (unweighted) of one run saved at `ts`."""
+    q_c = run.state.q[:, 6:]
+    e_set = jnp.rad2deg(q_c - crane.setpoint)
+    e_ref = jnp.rad2deg(q_c - run.signals.crane_reference) / 0.1
+    rate = jnp.diff(run.signals.crane_torque, axis=0) / (ts[1] - ts[0]) / inertia
+    return {
+        "setpoint": jnp.mean(jnp.sum(e_set**2, axis=1)),
+        "tracking": jnp.mean(jnp.sum(e_ref**2, axis=1)),
+        "torque_rate": jnp.mean(jnp.sum(rate**2, axis=1)),
+    }
+
+
+def member_cost(design, member, ts, dp, weights: CraneWeights, dt):
+    """(J, terms, ok) of one member."""
+    model, env, state0, base, inertia = member
+    crane = apply_crane_design(design, base, inertia)
+    # The initial integral holds a torque K_I ∫e; keep that torque with the new K_I.
+    integral = state0.crane.integral * base.gains.ki / crane.gains.ki
+    state0 = eqx.tree_at(lambda s: s.crane.integral, state0, integral)
+    solver = diffrax.KenCarp4(root_finder=optx.Newton(rtol=1e-6, atol=1e-6))
+    run = solve_closed_loop(
+        model, env, dp, state0, ts, crane, None, solver=solver, dt=dt, max_steps=100_000
+    )
+    terms = member_terms(run, crane, inertia, ts)
+    cost = (
+        weights.setpoint * terms["setpoint"]
+        + weights.tracking * terms["tracking"]
+        + weights.torque_rate * terms["torque_rate"]
+    )
+    ok = (run.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(run.state.q))
+    return cost, terms, ok
+
+
+@eqx.filter_jit
+def batch_cost(design: CraneDesign, batch: CraneBatch, weights=CraneWeights(), dt=DEFAULT_DT):
+    """Mean cost over the batch; aux = {"cost": (B,), "terms": {name: (B,)}, "ok": (B,)}."""
+    members = (batch.models, batch.envs, batch.states, batch.cranes, batch.inertia)
+
+    def one(member):
+        return member_cost(design, member, batch.ts, batch.dp, weights, dt)
+
+    cost, terms, ok = jax.vmap(one)(members)
+    return jnp.mean(cost), {"cost": cost, "terms": terms, "ok": ok}
+
+
+def tune(
+    seeds=(0, 1),
+    horizon: float = DEFAULT_HORIZON,
+    iterations: int = 10,
+    learning_rate: float = 0.1,
+    weights: CraneWeights = CraneWeights(),
+    initial: CraneDesign | None = None,
+    progress: bool = True,
+    dt: float = DEFAULT_DT,
+) -> TuningResult:
+    """Adam on θ over the loaded crane move for `seeds`; returns the best design seen."""
+    if not (isinstance(iterations, int) and iterations >= 1):
+        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    if not learning_rate > 0:
+        raise ValueError(f"learning_rate must be > 0, got {learning_rate}")
+    batch = make_crane_batch(seeds, horizon)
+    initial = default_crane_design() if initial is None else initial
+
+    def loss(theta):
+        return batch_cost(from_params(theta), batch, weights, dt)
+
+    value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
+    theta, history, rejected = descend(
+        value_and_grad, to_params(initial), iterations, learning_rate, progress, "crane"
+    )
+    return TuningResult(from_params(theta), initial, history, rejected)
+
+
+def evaluate(
+    designs: dict[str, CraneDesign], seeds, horizon=DEFAULT_HORIZON, dt=DEFAULT_DT, weights=None
+):
+    """Cost and terms of each design on `seeds` (e.g. held-out ones)."""
+    batch = make_crane_batch(seeds, horizon)
+    out = {}
+    for name, design in designs.items():
+        cost, aux = batch_cost(design, batch, weights or CraneWeights(), dt)
+        if not bool(np.all(np.asarray(aux["ok"]))):
+            raise RuntimeError(f"the closed loop of design {name!r} failed on {batch.labels}")
+        out[name] = {
+            "cost": float(cost),
+            "terms": {k: float(np.mean(v)) for k, v in aux["terms"].items()},
+            "per_member": np.asarray(aux["cost"]).tolist(),
+        }
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m tuning.tune_crane",
+        description="Tune the crane drive and reference-model gains on the loaded case, "
+        "by gradient descent through the closed-loop simulation.",
+    )
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="tuning seeds")
+    parser.add_argument(
+        "--heldout-seeds",
+        type=int,
+        nargs="+",
+        default=[100, 101],
+        help="seeds never seen in tuning, for the comparison with the defaults",
+    )
+    parser.add_argument("--horizon", type=float, default=DEFAULT_HORIZON, help="cost horizon [s]")
+    parser.add_argument("--iterations", type=int, default=10)
+    parser.add_argument("--learning-rate", type=float, default=0.1)
+    parser.add_argument("--dt", type=float, default=DEFAULT_DT, help="fixed solver step [s]")
+    parser.add_argument("--out", default="results/tuning/crane_gains.json", help="gains file")
+    parser.add_argument("--initial", default=None, metavar="FILE", help="start from these gains")
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if set(args.seeds) & set(args.heldout_seeds):
+        print("tune_crane: error: --heldout-seeds must not repeat a tuning seed", file=sys.stderr)
+        return 2
+    if args.iterations < 1 or not args.learning_rate > 0 or not args.horizon > 0 or not args.dt > 0:
+        print(
+            "tune_crane: error: --iterations >= 1 and --learning-rate, --horizon, --dt > 0 "
+            "are required",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        initial = load_crane_gains(args.initial) if args.initial else None
+    except ValueError as err:
+        print(f"tune_crane: error: --initial: {err}", file=sys.stderr)
+        return 2
+    result = tune(
+        args.seeds, args.horizon, args.iterations, args.learning_rate, initial=initial, dt=args.dt
+    )
+    if not result.history:
+        print(
+            "tune_crane: error: no step had a finite cost and a closed loop that solved; "
+            "try a smaller --dt or other --initial gains",
+            file=sys.stderr,
+        )
+        return 1
+    designs = {"default": default_crane_design(), "tuned": result.design}
+    try:
+        scores = evaluate(designs, args.heldout_seeds, args.horizon, args.dt)
+    except RuntimeError as err:
+        print(f"tune_crane: error: on the held-out seeds: {err}", file=sys.stderr)
+        return 1
+    d, t = scores["default"], scores["tuned"]
+    print(f"held-out seeds {args.heldout_seeds}, loaded crane move {MOVE_DEG} deg:")
+    print(f"  {'gains':8s} {'cost':>9s} {'set-point':>10s} {'tracking':>9s} {'torque rate':>11s}")
+    for name, sc in scores.items():
+        tm = sc["terms"]
+        print(
+            f"  {name:8s} {sc['cost']:9.4g} {tm['setpoint']:10.4g} {tm['tracking']:9.4g} "
+            f"{tm['torque_rate']:11.4g}"
+        )
+    print(f"  tuned cost {1.0 - t['cost'] / d['cost']:+.1%} lower than the defaults")
+    info = {"tuning_seeds": args.seeds, "heldout": scores, "history": result.history}
+    print(f"  wrote {save_crane_gains(result.design, args.out, info)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
