@@ -47,7 +47,7 @@ def member_terms(run, ts, t_max) -> dict[str, jax.Array]:
     e_ne = q[:, 0:2] - eta_d[:, 0:2]
     e_psi = jnp.angle(jnp.exp(1j * (q[:, 5] - eta_d[:, 2])))
     dt = ts[1] - ts[0]
-    rate = jnp.diff(run.signals.thrust, axis=0) / dt / t_max
+    rate = jnp.diff(run.signals.thrust, axis=0) / dt / t_max[None, :]
     horizon = ts[-1] - ts[0]
     return {
         "position": jnp.mean(jnp.sum(e_ne**2, axis=1)),

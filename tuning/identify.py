@@ -373,7 +373,7 @@ def identify(
 
     def residuals(theta, _):
         sim = _simulate(_from_theta(theta, fixed), base, ts, inputs, FIT_SOLVER, 1e-6, dt)
-        return ((sim - y) / sigma).ravel()
+        return ((sim - y) / sigma[None, :]).ravel()
 
     theta0 = _to_theta(initial, groups)
     verbose = _print_step if progress else False

@@ -61,7 +61,7 @@ from vesselsim.simulate import _canonical
 from vesselsim.system import VesselModel, reference_model
 
 from .design import _logit
-from .tune_dp import TuningResult, descend
+from .tune_dp import TuningResult, descend, score_designs
 
 MOVE_DEG = (20.0, -5.0, 5.0)  # set-point change of slew, luff, jib [deg]
 # s, the fixed KenCarp4 step. Newton iterations: at a fixed step the chord's frozen
@@ -149,9 +149,9 @@ def from_params(theta: dict) -> CraneDesign:
 def member_terms(run, crane, inertia, ts) -> dict[str, jax.Array]:
     """The three cost terms (unweighted) of one run saved at `ts`."""
     q_c = run.state.q[:, 6:]
-    e_set = jnp.rad2deg(q_c - crane.setpoint)
+    e_set = jnp.rad2deg(q_c - crane.setpoint[None, :])
     e_ref = jnp.rad2deg(q_c - run.signals.crane_reference) / 0.1
-    rate = jnp.diff(run.signals.crane_torque, axis=0) / (ts[1] - ts[0]) / inertia
+    rate = jnp.diff(run.signals.crane_torque, axis=0) / (ts[1] - ts[0]) / inertia[None, :]
     return {
         "setpoint": jnp.mean(jnp.sum(e_set**2, axis=1)),
         "tracking": jnp.mean(jnp.sum(e_ref**2, axis=1)),
@@ -225,17 +225,8 @@ def evaluate(
 ):
     """Cost and terms of each design on `seeds` (e.g. held-out ones)."""
     batch = make_crane_batch(seeds, horizon)
-    out = {}
-    for name, design in designs.items():
-        cost, aux = batch_cost(design, batch, weights or CraneWeights(), dt)
-        if not bool(np.all(np.asarray(aux["ok"]))):
-            raise RuntimeError(f"the closed loop of design {name!r} failed on {batch.labels}")
-        out[name] = {
-            "cost": float(cost),
-            "terms": {k: float(np.mean(v)) for k, v in aux["terms"].items()},
-            "per_member": np.asarray(aux["cost"]).tolist(),
-        }
-    return out
+    weights = weights or CraneWeights()
+    return score_designs(designs, lambda d: batch_cost(d, batch, weights, dt), batch.labels)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -303,7 +294,7 @@ def main(argv=None) -> int:
             f"  {name:8s} {sc['cost']:9.4g} {tm['setpoint']:10.4g} {tm['tracking']:9.4g} "
             f"{tm['torque_rate']:11.4g}"
         )
-    print(f"  tuned cost {1.0 - t['cost'] / d['cost']:+.1%} lower than the defaults")
+    print(f"  tuned cost {t['cost'] / d['cost'] - 1.0:+.1%} against the defaults")
     info = {"tuning_seeds": args.seeds, "heldout": scores, "history": result.history}
     print(f"  wrote {save_crane_gains(result.design, args.out, info)}")
     return 0

@@ -150,11 +150,17 @@ def evaluate(
     Returns {name: {"cost": mean J, "terms": {term: mean}, "per_member": [J, ...]}}.
     """
     batch = make_batch(cases, seeds, horizon)
+    return score_designs(designs, lambda d: batch_cost(d, batch, weights, dt=dt), batch.labels)
+
+
+def score_designs(designs: dict, cost_of, labels) -> dict:
+    """{name: {"cost", "terms", "per_member"}} of each design; cost_of(design) returns a
+    batch cost's (J, aux). RuntimeError naming the design if a member's solve failed."""
     out = {}
     for name, design in designs.items():
-        cost, aux = batch_cost(design, batch, weights, dt=dt)
+        cost, aux = cost_of(design)
         if not bool(np.all(np.asarray(aux["ok"]))):
-            raise RuntimeError(f"the closed loop of design {name!r} failed on {batch.labels}")
+            raise RuntimeError(f"the closed loop of design {name!r} failed on {labels}")
         out[name] = {
             "cost": float(cost),
             "terms": {k: float(np.mean(v)) for k, v in aux["terms"].items()},
@@ -286,10 +292,10 @@ def main(argv=None) -> int:
         print(f"tune_dp: error: on the held-out seeds: {err}", file=sys.stderr)
         return 1
     d, t = scores["default"], scores["tuned"]
-    margin = 1.0 - t["cost"] / d["cost"]
+    change = t["cost"] / d["cost"] - 1.0
     energy = t["terms"]["energy"] / d["terms"]["energy"] - 1.0
     print(f"held-out seeds {args.heldout_seeds}, cases {list(cases)}:")
-    print(f"  cost   default {d['cost']:.4g}  tuned {t['cost']:.4g}  ({margin:+.1%} lower)")
+    print(f"  cost   default {d['cost']:.4g}  tuned {t['cost']:.4g}  ({change:+.1%})")
     print(f"  energy (mean power) change {energy:+.1%}")
     info = {
         "mode": args.mode,
