@@ -69,6 +69,8 @@ def test_cli_writes_every_output(two_runs, tmp_path, capsys):
     assert set(summary) == {"loaded", "unloaded"}
     printed = capsys.readouterr().out
     assert "roll_mean_deg" in printed and "real-time factor" in printed
+    report = (out / "report.md").read_text()
+    assert "| dp_gains | default |" in report and "| crane_gains | default |" in report
 
 
 @pytest.mark.parametrize(

@@ -5,6 +5,10 @@
 - `tuning.scenarios`: vmap batches of sea states and load cases for the tuning cost.
 - `tuning.cost`: the documented closed-loop cost and its batched value and gradient.
 - `tuning.tune_dp`: optax gradient descent of the DP and observer gains.
+- `tuning.tune_crane`: the same for the crane drives and reference model, loaded case.
+- `tuning.identify`: least-squares identification through the simulator, with
+  standard errors, from simulated or measured (CSV, NetCDF) data.
+- `tuning.monte_carlo`: batched sea-state studies, operability table and heat-map.
 
 Each script is importable and runs as `python -m tuning.<name> --help`.
 """

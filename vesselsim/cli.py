@@ -192,6 +192,9 @@ def run_case_study_command(args) -> dict:
         dp=dp,
         crane_design=crane_design,
     )
+    # Which gains the run used goes into results.nc and report.md with its other parameters.
+    result.info["dp_gains"] = str(args.gains) if args.gains else "default"
+    result.info["crane_gains"] = str(args.crane_gains) if args.crane_gains else "default"
     paths = case_study_io.write_results(result, out)
     print(case_study_io.format_summary_table(result.summary))
     info = result.info
