@@ -5,7 +5,8 @@ VESSELSIM_CACHE_DIR), so a notebook that runs a solve a test already compiled sk
 As the `vesselsim` command does, the tests run with EQX_ON_ERROR=nan (set before equinox
 is imported): JAX caches no program with equinox's host-callback checks
 (tests/test_cli_cache.py), and solve failures are read from diffrax's result codes.
-The XLA:CPU flags of `vesselsim._xla_flags` (an intermittent runtime hang) are set first.
+The process is pinned to one CPU and the XLA:CPU flags of `vesselsim._xla_flags` are set
+first: with two CPUs, jaxlib 0.10.2's batched LAPACK kernels deadlocked a closed-loop test.
 """
 
 import os
@@ -13,9 +14,11 @@ import tempfile
 
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 
-from vesselsim._xla_flags import add_safe_cpu_flags  # noqa: E402
+from vesselsim._xla_flags import add_safe_cpu_flags, pin_to_one_cpu  # noqa: E402
 
-add_safe_cpu_flags()  # before any computation; notebook kernels inherit it
+# Before any computation; notebook kernels inherit both (one CPU: no LAPACK deadlock).
+add_safe_cpu_flags()
+pin_to_one_cpu()
 
 import jax  # noqa: E402
 

@@ -1,8 +1,10 @@
-"""The XLA:CPU flags vesselsim sets against the jaxlib 0.10.2 runtime hang."""
+"""The CPU pinning and XLA:CPU flags vesselsim sets against the jaxlib 0.10.2 deadlock."""
 
 import os
 
-from vesselsim._xla_flags import SAFE_CPU_FLAGS, add_safe_cpu_flags
+import pytest
+
+from vesselsim._xla_flags import SAFE_CPU_FLAGS, add_safe_cpu_flags, pin_to_one_cpu
 
 
 def test_flags_are_added_to_an_empty_environment():
@@ -25,3 +27,17 @@ def test_the_test_process_runs_with_the_flags():
     flags = os.environ["XLA_FLAGS"].split()
     for name in SAFE_CPU_FLAGS:
         assert any(f.split("=", 1)[0] == name for f in flags), name
+
+
+def test_the_test_process_runs_on_one_cpu():
+    """A pool of one XLA thread cannot deadlock in the batched LAPACK kernels."""
+    if not hasattr(os, "sched_getaffinity"):
+        pytest.skip("no CPU affinity on this platform")
+    assert len(os.sched_getaffinity(0)) == 1
+
+
+def test_pinning_respects_the_opt_out():
+    if not hasattr(os, "sched_getaffinity"):
+        pytest.skip("no CPU affinity on this platform")
+    before = os.sched_getaffinity(0)
+    assert pin_to_one_cpu({"VESSELSIM_ALL_CPUS": "1"}) == before
