@@ -17,8 +17,9 @@ import numpy as np
 
 import vesselsim
 from vesselsim.hydro.model import Environment
-from vesselsim.reference import reference_sea_state
-from vesselsim.system import reference_model, simulate_free_floating, static_equilibrium
+from vesselsim.reference import reference_model, reference_sea_state
+from vesselsim.simulate import simulate_free_floating
+from vesselsim.system import static_equilibrium
 
 
 def main() -> None:

@@ -29,16 +29,18 @@ import numpy as np
 import optimistix as optx
 
 import vesselsim  # noqa: F401  (float64)
-from vesselsim.closed_loop import (
-    closed_loop_terms,
+from vesselsim import ports
+from vesselsim.control.crane import default_crane_controller
+from vesselsim.reference import (
+    case_study_initial,
+    case_study_schedule,
     default_dp_controller,
-    initial_closed_loop_state,
+    reference_environment,
+    reference_model,
 )
-from vesselsim.control.reference_filter import case_study_initial, case_study_schedule
-from vesselsim.crane_wire import default_crane_controller
-from vesselsim.dp_runs import reference_environment
-from vesselsim.simulate import _canonical
-from vesselsim.system import reference_model
+from vesselsim.simulate import canonical, closed_loop_terms
+from vesselsim.system import ClosedLoop, initial_closed_loop_state
+from vesselsim.wire import top_force
 
 
 def _newton():
@@ -62,7 +64,7 @@ def setup():
     q0 = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
     crane = default_crane_controller(model.multibody, q0[6:])
     state0 = initial_closed_loop_state(model, ctrl, None, crane)
-    return _canonical((model, env, ctrl, state0, crane))
+    return canonical((model, env, ctrl, state0, crane))
 
 
 def make_solve(solver, rtol, t1):
@@ -77,23 +79,22 @@ def make_solve(solver, rtol, t1):
             t1,
             None,
             state0,
-            (model, env, ctrl, crane, None),
+            ClosedLoop(model, env, ctrl, crane),
             saveat=diffrax.SaveAt(ts=ts),
             stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol),
             max_steps=2_000_000,
         )
         ys = sol.ys
-        from vesselsim.crane_wire import tip_port
-        from vesselsim.wire import top_force
 
         def tension(y):
             mb = model.multibody
-            from vesselsim.simulate import ic_field_inertia
-
-            inertia = ic_field_inertia(mb, model.hydro.added_mass_matrix(mb.n))
-            omega = jnp.linalg.solve(inertia(y.q), y.p)
-            pos, vel = tip_port(mb, model.tip, y.q, omega)
-            return jnp.linalg.norm(top_force(model.wire, y.wire.pos, y.wire.vel, pos, vel))
+            kin = ports.kinematics(
+                mb, model.added_mass(), y.q, y.p, tip=model.tip, momentum_rate=False
+            )
+            force = top_force(
+                model.wire, y.wire.pos, y.wire.vel, kin.tip.position, kin.tip_velocity_ned
+            )
+            return jnp.linalg.norm(force)
 
         out = dict(
             ne=ys.q[:, 0:2],

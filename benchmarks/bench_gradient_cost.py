@@ -24,7 +24,7 @@ def measure(part: str, horizon: float, seeds: list[int]) -> dict:
     from tuning.cost import batch_cost
     from tuning.design import from_params, to_params
     from tuning.scenarios import make_batch
-    from vesselsim.gains import default_design
+    from vesselsim.control.design import default_design
 
     batch = make_batch(("unloaded",), seeds, horizon)
     theta = to_params(default_design(), 8.0)

@@ -26,7 +26,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import optimistix as optx  # noqa: E402
 
-from vesselsim.wire import hanging_initial_state, reference_wire, wire_derivative  # noqa: E402
+from vesselsim.reference import reference_wire  # noqa: E402
+from vesselsim.wire import hanging_initial_state, wire_derivative  # noqa: E402
 
 TOP0 = jnp.array([0.0, 0.0, -20.0])
 CURRENT = jnp.array([-0.2, 0.0, 0.0])

@@ -30,12 +30,8 @@ from vesselsim.control.thrust_control import (  # noqa: E402
     default_thrust_gains,
     thrust_controller_derivative,
 )
-from vesselsim.thrusters import (  # noqa: E402
-    bollard_point,
-    reference_thrusters,
-    thruster_forces,
-    thruster_state_derivative,
-)
+from vesselsim.reference import reference_thrusters  # noqa: E402
+from vesselsim.thrusters import bollard_point, thruster_forces, thruster_state_derivative  # noqa: E402
 
 RHO = 1025.0
 T_END = 60.0

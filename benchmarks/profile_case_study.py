@@ -20,18 +20,22 @@ import jax.flatten_util
 import numpy as np
 
 import vesselsim  # noqa: F401  (float64)
-from vesselsim.closed_loop import (
+from vesselsim.control.crane import default_crane_controller
+from vesselsim.hydro.model import Environment
+from vesselsim.reference import (
+    case_study_initial,
+    case_study_schedule,
+    default_dp_controller,
+    reference_environment,
+    reference_model,
+)
+from vesselsim.simulate import canonical
+from vesselsim.system import (
+    ClosedLoop,
     closed_loop_explicit_field,
     closed_loop_stiff_field,
-    default_dp_controller,
     initial_closed_loop_state,
 )
-from vesselsim.control.reference_filter import case_study_initial, case_study_schedule
-from vesselsim.crane_wire import default_crane_controller
-from vesselsim.dp_runs import reference_environment
-from vesselsim.hydro.model import Environment
-from vesselsim.simulate import _canonical
-from vesselsim.system import reference_model
 
 
 def per_call(fn, x, repeats=200) -> float:
@@ -53,17 +57,17 @@ def main():
     crane = default_crane_controller(model.multibody, q0[6:])
     state = initial_closed_loop_state(model, ctrl, None, crane)
     env = reference_environment(0)
-    (model, env, ctrl, crane, state) = _canonical((model, env, ctrl, crane, state))
+    (model, env, ctrl, crane, state) = canonical((model, env, ctrl, crane, state))
     flat, unravel = jax.flatten_util.ravel_pytree(state)
 
     def explicit(environment):
-        args = (model, environment, ctrl, crane, None)
+        args = ClosedLoop(model, environment, ctrl, crane)
         return lambda y: jax.flatten_util.ravel_pytree(
             closed_loop_explicit_field(10.0, unravel(y), args)
         )[0]
 
     def stiff(y):
-        args = (model, env, ctrl, crane, None)
+        args = ClosedLoop(model, env, ctrl, crane)
         return jax.flatten_util.ravel_pytree(closed_loop_stiff_field(10.0, unravel(y), args))[0]
 
     print(

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vesselsim import cli
-from vesselsim.case_study import run_case_study
+from vesselsim.studies.case_study import run_case_study
 
 DURATION = 20.0  # s; the notebook uses the same, to share the compiled solve
 

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from vesselsim import case_study_figures as figures
-from vesselsim import case_study_io as io
-from vesselsim.case_study import CaseStudyResult, summarise
+from vesselsim.studies import figures, io
+from vesselsim.studies.case_study import CaseStudyResult, summarise
 
 DT = 0.5
 T = 121  # 60 s
@@ -79,7 +78,7 @@ def _result(cases=("loaded", "unloaded")) -> CaseStudyResult:
         seed=0,
         hs_m=1.5,
         tp_s=8.0,
-        heading_deg=0.0,
+        waves_from_deg=0.0,
         save_interval_s=DT,
         solver="KenCarp4 IMEX (wire implicit)",
         rtol=1e-4,

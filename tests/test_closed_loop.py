@@ -6,17 +6,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vesselsim import dp_runs
-from vesselsim.closed_loop import (
-    default_dp_controller,
-    initial_closed_loop_state,
-    simulate_dp,
-    solve_closed_loop,
-)
 from vesselsim.control.reference_filter import StepSchedule
 from vesselsim.hydro.model import Environment
 from vesselsim.hydro.sea import calm_sea
-from vesselsim.system import reference_model
+from vesselsim.reference import default_dp_controller, reference_model
+from vesselsim.simulate import simulate_dp, solve_closed_loop
+from vesselsim.studies import dp_runs
+from vesselsim.system import initial_closed_loop_state
 
 DURATION, DT = 400.0, 0.25  # every run here shares one compiled solve (same shapes)
 TS = jnp.arange(0.0, DURATION + DT / 2, DT)

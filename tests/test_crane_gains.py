@@ -10,8 +10,9 @@ import pytest
 
 from tuning.tune_crane import from_params, to_params
 from vesselsim.cli import main
-from vesselsim.crane_gains import (
-    CRANE_FIELDS,
+from vesselsim.control.crane import default_crane_controller
+from vesselsim.control.design import (
+    CRANE_DESIGN_FIELDS,
     apply_crane_design,
     check_crane_design,
     default_crane_design,
@@ -19,9 +20,7 @@ from vesselsim.crane_gains import (
     load_crane_gains,
     save_crane_gains,
 )
-from vesselsim.crane_wire import default_crane_controller
-from vesselsim.reference import reference_crane_angles
-from vesselsim.system import reference_model
+from vesselsim.reference import reference_crane_angles, reference_model
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +70,7 @@ def test_every_theta_gives_a_stable_joint_loop(crane_and_inertia):
             poly = [float(inertia[j]), float(gains.kd[j]), float(gains.kp[j]), float(gains.ki[j])]
             assert np.max(np.roots(poly).real) < 0
     back = from_params(to_params(default_crane_design()))
-    for name in CRANE_FIELDS:
+    for name in CRANE_DESIGN_FIELDS:
         np.testing.assert_allclose(
             getattr(back, name), getattr(default_crane_design(), name), rtol=1e-12
         )

@@ -11,30 +11,24 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from vesselsim import ports
 from vesselsim import reference as ref
-from vesselsim.closed_loop import default_dp_controller, initial_closed_loop_state
-from vesselsim.crane_wire import (
-    CraneController,
-    WireState,
-    crane_drive,
-    default_crane_controller,
-    static_tip_force,
-    tip_port,
-    tip_quasi_force,
-    wire_tip_coupling,
-)
+from vesselsim.control.crane import CraneController, crane_drive, default_crane_controller
 from vesselsim.hydro.model import Environment, hydro_quasi_force
 from vesselsim.hydro.restoring import buoyancy_force
 from vesselsim.kinematics import beta
 from vesselsim.multibody import gravity_quasi_force, momentum_rate, point_position
+from vesselsim.reference import default_dp_controller, reference_model, reference_wire
 from vesselsim.simulate import ic_field_inertia
-from vesselsim.system import VesselModel, reference_model, static_equilibrium
+from vesselsim.system import VesselModel, initial_closed_loop_state, static_equilibrium
 from vesselsim.wire import (
     PayloadParams,
-    _node_properties,
+    WireState,
     dissipation_rate,
     hanging_initial_state,
-    reference_wire,
+    node_properties,
+    static_tip_force,
+    tip_wire_derivative,
     top_force,
     wire_energy,
 )
@@ -99,11 +93,31 @@ def test_heel_and_trim_from_the_payload_match_the_hydrostatic_moment_balance():
     q = jnp.asarray(q_loaded)
     zero = jnp.zeros(mb.n)
     tau = gravity_quasi_force(mb, q, G) + hydro_quasi_force(0.0, q, zero, (hydro, Environment()))
-    force = static_tip_force(model.wire, mb, model.tip, q, RHO, G)
-    tau = np.asarray(tau + tip_quasi_force(mb, model.tip, q, force))
+    force = static_tip_force(model.wire, model.tip_position(q), RHO, G)
+    kin = ports.kinematics(mb, model.added_mass(), q, zero, tip=model.tip, momentum_rate=False)
+    tau = np.asarray(tau + ports.tip_quasi_force(kin, force))
     weight = ref.VESSEL_MASS * G
     np.testing.assert_allclose(tau[[0, 1]], 0.0, atol=1e-9 * weight)
     np.testing.assert_allclose(tau[5], 0.0, atol=1e-9 * weight * ref.HULL_LENGTH)
+
+
+def test_the_payload_is_a_parameter_and_half_of_it_heels_half_as_much():
+    """A 50 t payload (`reference_payload(50e3)`, steel) heels the vessel by the closed-form
+    moment balance of its own net weight: about half the 100 t heel (the wire's own
+    weight, 0.6 t, is the same in both)."""
+    q_unloaded = np.asarray(static_equilibrium(reference_model(wire=0.0)))
+    heels = {}
+    for mass in (50e3, 100e3):
+        wire = reference_wire(payload=ref.reference_payload(mass))
+        top = jnp.array([0.0, 0.0, -19.38])
+        pos, _ = hanging_initial_state(wire, top, RHO, G)
+        net = float(top_force(wire, pos, jnp.zeros_like(pos), top, jnp.zeros(3))[2])
+        heel0, _ = _closed_form_heel_trim(0.0)
+        heel1, _ = _closed_form_heel_trim(net)
+        q = np.asarray(static_equilibrium(reference_model(wire=wire)))
+        heels[mass] = q[3] - q_unloaded[3]
+        np.testing.assert_allclose(heels[mass], heel1 - heel0, rtol=0.05)
+    np.testing.assert_allclose(heels[50e3] / heels[100e3], 0.5, rtol=0.05)
 
 
 # --- A lift without DP: vessel, crane and wire (the test's own assembly) -------------------
@@ -129,20 +143,27 @@ def _lift_field(part):
         inertia = ic_field_inertia(mb, hydro.added_mass_matrix(mb.n))
         omega = jnp.linalg.solve(inertia(y.q), y.p)
         ff = crane.load_feedforward if crane is not None else 0.0
-        smooth = crane is not None and crane.gains.smooth  # the gradient test: smooth laws
-        common = (wire, mb, model.tip, y.q, omega, y.wire, jnp.zeros(3), hydro.rho, hydro.g)
+        kin = ports.kinematics(
+            mb,
+            hydro.added_mass_matrix(mb.n),
+            y.q,
+            y.p,
+            tip=model.tip,
+            momentum_rate=part != "stiff",
+        )
+        top_pos, top_vel = kin.tip.position, kin.tip_velocity_ned
+        common = (wire, y.wire, top_pos, top_vel, jnp.zeros(3), hydro.rho, hydro.g)
         zero = jax.tree_util.tree_map(jnp.zeros_like, y)
         if part == "stiff":
-            tau_w, d_wire, _ = wire_tip_coupling(
-                *common, load_feedforward=ff, smooth=smooth, part="stiff"
-            )
+            d_wire, force = tip_wire_derivative(*common, part="stiff")
+            tau_w = ports.tip_quasi_force(kin, force, ff)
             return eqx.tree_at(lambda s: (s.p, s.wire), zero, (tau_w, d_wire))
-        _, d_wire, _ = wire_tip_coupling(*common, smooth=smooth, part="nonstiff")
+        d_wire, _ = tip_wire_derivative(*common, part="nonstiff")
         tau = gravity_quasi_force(mb, y.q, hydro.g) + hydro_quasi_force(t, y.q, omega, calm)
         d_crane, p_joints = None, jnp.zeros(())
         if crane is not None:
-            tau_c, d_crane, _ = crane_drive(crane, mb, y.q, omega, y.crane, hydro.g)
-            tau = tau + tau_c
+            tau_c, d_crane, _ = crane_drive(crane, mb, kin, y.crane, hydro.g)
+            tau = tau.at[6:].add(tau_c)
         else:  # passive joint springs and dampers about the start pose
             stiffness, damping, q_ref = spring
             tau = tau.at[6:].add(-stiffness * (y.q[6:] - q_ref) - damping * omega[6:])
@@ -152,7 +173,6 @@ def _lift_field(part):
         buoy = buoyancy_force(hydro.hull, y.q, hydro.rho, hydro.g)
         p_buoy = nu @ buoy
         p_damp = nu @ (hydro_quasi_force(t, y.q, omega, calm)[0:6] - buoy)
-        top_pos, top_vel = tip_port(mb, model.tip, y.q, omega)
         mass = _node_mass(wire, y.wire.pos)  # dry mass: the passive wire has no added mass
         weight = jnp.zeros_like(y.wire.pos).at[:, 2].set(wire.attached * mass * hydro.g)
         p_wire = jnp.sum((mass[:, None] * d_wire.vel - weight) * y.wire.vel)
@@ -166,7 +186,7 @@ def _lift_field(part):
 
 
 def _node_mass(wire, pos):
-    return _node_properties(wire, pos, RHO)[4]
+    return node_properties(wire, pos, RHO)[4]
 
 
 def _passive_model():
@@ -178,7 +198,7 @@ def _passive_model():
         lambda x: (x.added_mass_coefficient, x.payload), w, (jnp.array(0.0), payload)
     )
     base = reference_model()
-    return VesselModel(base.multibody, base.hydro, wire)
+    return VesselModel(base.multibody, base.hydro, wire, base.tip, base.crane_pose)
 
 
 @eqx.filter_jit
@@ -208,7 +228,7 @@ def _stored_energy(model, spring, y):
     potential = -mb.vessel.mass * G * point_position(mb, y.q, 0, mb.vessel.cg)[2]
     for i, link in enumerate(mb.links):
         potential = potential - link.body.mass * G * point_position(mb, y.q, i + 1, link.body.cg)[2]
-    top_pos, _ = tip_port(mb, model.tip, y.q, omega)
+    top_pos = model.tip_position(y.q)
     wire = wire_energy(model.wire, y.wire.pos, y.wire.vel, top_pos, G)
     springs = 0.5 * jnp.sum(spring[0] * (y.q[6:] - spring[2]) ** 2)
     return 0.5 * omega @ y.p + potential + wire + springs
@@ -224,7 +244,7 @@ def test_passive_energy_balance_of_vessel_crane_and_wire():
     model = _passive_model()
     mb = model.multibody
     q0 = static_equilibrium(model).at[3].add(np.deg2rad(2.0))
-    top, _ = tip_port(mb, model.tip, q0, jnp.zeros(mb.n))
+    top = model.tip_position(q0)
     pos, vel = hanging_initial_state(model.wire, top, RHO, G)
     pos = pos.at[:, 1].add(jnp.linspace(0.2, 1.0, pos.shape[0]))
     spring = (jnp.full(3, 1e9), jnp.full(3, 5e7), q0[6:])
@@ -250,9 +270,9 @@ def test_crane_controller_starts_in_equilibrium_with_the_load():
     q0 = initial_closed_loop_state(model, ctrl).q
     crane = default_crane_controller(model.multibody, q0[6:], load_feedforward=0.3)
     state = initial_closed_loop_state(model, ctrl, q0, crane)
-    from vesselsim.closed_loop import closed_loop_vector_field
+    from vesselsim.system import ClosedLoop, closed_loop_vector_field
 
-    d = closed_loop_vector_field(0.0, state, (model, Environment(), ctrl, crane, None))
+    d = closed_loop_vector_field(0.0, state, ClosedLoop(model, Environment(), ctrl, crane))
     load_scale = 1e7  # N·m, the payload's torque on the luff joint
     assert np.max(np.abs(np.asarray(d.p[6:]))) < 1e-6 * load_scale
     assert np.max(np.abs(np.asarray(d.wire.vel))) < 1e-6
@@ -262,7 +282,7 @@ def test_bad_crane_and_wire_inputs_raise():
     model = reference_model(wire=True)
     ctrl = default_dp_controller()
     q0 = initial_closed_loop_state(model, ctrl).q
-    top, _ = tip_port(model.multibody, model.tip, q0, jnp.zeros(model.n))
+    top = model.tip_position(q0)
     pos, vel = hanging_initial_state(model.wire, top, RHO, G)
     with pytest.raises(ValueError, match="does not belong to this crane tip"):
         initial_closed_loop_state(model, ctrl, q0, None, WireState(pos + 30.0, vel))
@@ -296,7 +316,7 @@ def _lift_cost(theta, model, crane, y0):
         crane.gains,
         (crane.gains.kp * theta[2:5], crane.gains.ki * theta[5:8]),
     )
-    model = VesselModel(model.multibody, model.hydro, wire)
+    model = eqx.tree_at(lambda m: m.wire, model, wire)
     crane = eqx.tree_at(lambda c: c.gains, crane, gains)
     terms = diffrax.MultiTerm(
         diffrax.ODETerm(_lift_field("explicit")), diffrax.ODETerm(_lift_field("stiff"))
@@ -321,14 +341,14 @@ def _lift_cost(theta, model, crane, y0):
 
 @pytest.mark.slow  # ~2–3 min: reverse mode through an IMEX solve with implicit stages
 def test_gradients_wrt_payload_wire_damping_and_crane_gains_match_finite_differences():
-    model = reference_model(wire=True)
+    model = reference_model(wire=reference_wire(smooth=True))
     mb = model.multibody
     q0 = static_equilibrium(model)
     crane = default_crane_controller(mb, q0[6:], smooth=True)
-    top, _ = tip_port(mb, model.tip, q0, jnp.zeros(mb.n))
+    top = model.tip_position(q0)
     pos, vel = hanging_initial_state(model.wire, top, RHO, G)
     pos = pos.at[:, 1].add(jnp.linspace(0.1, 0.5, pos.shape[0]))
-    from vesselsim.crane_wire import crane_initial_state
+    from vesselsim.control.crane import crane_initial_state
 
     y0 = Lift(
         q0,

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from vesselsim.cli import main
-from vesselsim.closed_loop import default_dp_controller
-from vesselsim.gains import (
-    FIELDS,
+from vesselsim.control.design import (
+    DESIGN_FIELDS,
     apply_design,
     check_design,
     default_design,
     load_gains,
     save_gains,
 )
+from vesselsim.reference import default_dp_controller
 
 
 def test_the_default_design_is_the_default_controller():
@@ -36,7 +36,7 @@ def test_apply_design_follows_pole_placement():
         default_design(),
         (jnp.array([0.05, 0.07, 0.09]), jnp.array([0.8, 1.0, 1.2])),
     )
-    ctrl = apply_design(design)
+    ctrl = apply_design(design, default_dp_controller())
     mass, damping = np.asarray(ctrl.observer.mass), np.asarray(ctrl.observer.damping)
     w, z = np.asarray(design.omega_n), np.asarray(design.zeta)
     np.testing.assert_allclose(ctrl.dp.kp, mass * w**2, rtol=1e-12)
@@ -47,9 +47,9 @@ def test_gains_file_round_trip(tmp_path):
     design = eqx.tree_at(lambda d: d.omega_n, default_design(), default_design().omega_n * 1.3)
     path = save_gains(design, tmp_path / "g.json", 8.0, {"note": "x"})
     doc = json.loads(path.read_text())
-    assert set(FIELDS) <= set(doc) and doc["units"]["omega_n"].endswith("[rad/s]")
+    assert set(DESIGN_FIELDS) <= set(doc) and doc["units"]["omega_n"].endswith("[rad/s]")
     back = load_gains(path, 8.0)
-    for name in FIELDS:
+    for name in DESIGN_FIELDS:
         np.testing.assert_array_equal(getattr(back, name), getattr(design, name))
 
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from vesselsim.reference import reference_thrusters
 from vesselsim.thrusters import (
     ThrusterParams,
     bollard_point,
-    reference_thrusters,
     thrust_to_body_wrench,
     thruster_axial_speed,
     thruster_forces,

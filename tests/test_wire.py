@@ -9,6 +9,7 @@ import optimistix as optx
 import pytest
 
 from vesselsim import wire
+from vesselsim.reference import reference_wire
 from vesselsim.wire import (
     PayloadParams,
     WireParams,
@@ -16,7 +17,6 @@ from vesselsim.wire import (
     dissipation_rate,
     element_tensions,
     hanging_initial_state,
-    reference_wire,
     top_force,
     wire_derivative,
     wire_energy,
@@ -244,7 +244,7 @@ def test_drag_opposes_relative_motion_and_splits_by_direction():
     still = wire_derivative(p, pos, vel, top, ZERO, ZERO)[1]
     cur = jnp.array([0.5, 0.0, 0.0])
     acc = wire_derivative(p, pos, vel, top, ZERO, cur)[1] - still
-    _, _, _, _, mass = wire._node_properties(p, pos, RHO)
+    _, _, _, _, mass = wire.node_properties(p, pos, RHO)
     force = acc * mass[:, None]
     q = 0.5 * RHO * p.diameter * p.element_length * 0.25
     np.testing.assert_allclose(force[0, 0], q * p.drag_normal, rtol=1e-6)  # interior node

@@ -22,8 +22,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from vesselsim.closed_loop import solve_closed_loop
-from vesselsim.gains import Design, apply_design
+from vesselsim.control.design import Design, apply_design
+from vesselsim.simulate import solve_closed_loop
 
 from .scenarios import Batch
 

@@ -15,10 +15,10 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from vesselsim.gains import Design, check_design
+from vesselsim.control.design import Design, check_design
 
 
-def _logit(p):
+def logit(p):
     return jnp.log(p) - jnp.log1p(-p)
 
 
@@ -30,10 +30,10 @@ def to_params(design: Design, tp: float) -> dict[str, Float[Array, "3"]]:
     return {
         "log_omega_n": jnp.log(design.omega_n),
         "log_zeta": jnp.log(design.zeta),
-        "logit_integral": _logit(design.integral_ratio / (2.0 * design.zeta)),
+        "logit_integral": logit(design.integral_ratio / (2.0 * design.zeta)),
         "log_cutoff_excess": jnp.log(design.cutoff_ratio - 1.0),
         "log_k4_rate": jnp.log(design.k4_rate),
-        "logit_k3": _logit(design.k3_ratio / omega_c),
+        "logit_k3": logit(design.k3_ratio / omega_c),
     }
 
 

@@ -41,16 +41,17 @@ import optimistix as optx
 from jax.flatten_util import ravel_pytree
 
 from vesselsim.hydro import Environment
+from vesselsim.reference import reference_model, reference_wire
 from vesselsim.simulate import solve_multibody
 from vesselsim.system import (
     VesselModel,
-    _equilibrium_newton,
     default_joint_hold,
     free_floating_force,
-    reference_model,
+    solve_static_equilibrium,
 )
+from vesselsim.wire import PayloadParams, WireParams, with_static_tip_load
 
-from .scenarios import quasi_static_load_model, with_tip_mass
+from .scenarios import quasi_static_load_model, reference_pose, with_tip_mass
 
 COLUMNS = (
     "t_s",
@@ -216,6 +217,19 @@ def truth_parameters() -> dict[str, jnp.ndarray]:
     }
 
 
+def identified_payload(params: dict, wire: WireParams | None = None) -> PayloadParams:
+    """The `PayloadParams` whose wire-and-payload load on the tip equals the fitted
+    quasi-static load `params["payload"]` [kg], on `wire` (default: the reference wire and
+    payload): the inverse of `tuning.scenarios.quasi_static_load_model`. The payload's
+    volume is kept; its dry mass absorbs the change. The result runs in
+    `vesselsim.run_case_study(payload=...)` and `vesselsim case-study --payload-mass`."""
+    model = reference_model(wire=reference_wire() if wire is None else wire)
+    hydro = model.hydro
+    tip = model.tip_position(reference_pose(model))
+    load = jnp.asarray(params["payload"]).reshape(())
+    return with_static_tip_load(model.wire, tip, load, hydro.rho, hydro.g).payload
+
+
 def _current_vector(current):
     speed, towards = current[0], jnp.deg2rad(current[1])
     return jnp.stack([speed * jnp.cos(towards), speed * jnp.sin(towards), 0.0])
@@ -256,7 +270,7 @@ def _simulate(params, base, ts, inputs, solver, rtol, dt):
     model, env = build(params, base)
     mb = model.multibody
     guess = jnp.zeros(mb.n).at[6:].set(jnp.deg2rad(jnp.array([90.0, 30.0, 30.0])))
-    q0 = _equilibrium_newton(model, guess)
+    q0 = solve_static_equilibrium(model, guess)
     hold = default_joint_hold(model, q0[6:])
     force_of_t = diffrax.LinearInterpolation(ts, inputs)
 
@@ -335,6 +349,10 @@ class Fit:
     rss: float
     dof: int
     success: bool
+
+    def value(self, name: str) -> float:
+        """The estimate of parameter `name` (one of `names`), physical units."""
+        return float(self.estimate[self.names.index(name)])
 
 
 NAMES = {
@@ -490,6 +508,12 @@ def main(argv=None) -> int:
         print(f"identify: error: {err}", file=sys.stderr)
         return 2
     print(format_fit(fit, truth, args.groups))
+    if "payload" in args.groups:
+        payload = identified_payload({"payload": fit.value("payload_mass")})
+        print(
+            f"  payload for the case study: dry mass {float(payload.mass):.6g} kg "
+            f"(vesselsim case-study --payload-mass {float(payload.mass):.6g})"
+        )
     return 0
 
 

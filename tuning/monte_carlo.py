@@ -34,16 +34,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vesselsim.closed_loop import (
+from vesselsim.control.crane import default_crane_controller
+from vesselsim.reference import (
     default_dp_controller,
-    default_solver,
-    initial_closed_loop_state,
-    solve_closed_loop,
+    reference_environment,
+    reference_model,
+    reference_wire,
 )
-from vesselsim.crane_wire import default_crane_controller
-from vesselsim.dp_runs import reference_environment
-from vesselsim.simulate import _canonical
-from vesselsim.system import reference_model
+from vesselsim.simulate import canonical, default_solver, solve_closed_loop
+from vesselsim.system import initial_closed_loop_state
+from vesselsim.wire import PayloadParams
+
+from .scenarios import add_payload_argument, payload_argument
 
 STATS = {
     "max_roll_deg": "max |roll| [deg]",
@@ -86,10 +88,13 @@ def sea_grid(seeds=(0, 1), hs=(1.0, 2.0), tp=(6.0, 8.0, 10.0), relative_deg=(0.0
     return {"seed": cols[0].astype(int), "hs": cols[1], "tp": cols[2], "relative_deg": cols[3]}
 
 
-def _setup():
-    model = reference_model(wire=True)
+def _setup(payload: PayloadParams | None = None):
+    """The loaded case of the case study with `payload` (default: the reference 100 t)."""
+    model = reference_model(wire=reference_wire(payload=payload))
     ctrl = default_dp_controller()
-    q0 = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
+    q0 = initial_closed_loop_state(
+        reference_model(wire=reference_wire(attached=0.0, payload=payload)), ctrl
+    ).q
     crane = default_crane_controller(model.multibody, q0[6:])
     state0 = initial_closed_loop_state(model, ctrl, None, crane)
     return model, ctrl, crane, state0
@@ -156,8 +161,10 @@ def run_monte_carlo(
     chunk: int = 64,
     rtol: float = 1e-4,
     progress: bool = True,
+    payload: PayloadParams | None = None,
 ):
-    """Simulate every member of `grid` (from `sea_grid`) in vmap chunks of `chunk`.
+    """Simulate every member of `grid` (from `sea_grid`) in vmap chunks of `chunk`, with
+    `payload` on the wire (default: `reference_payload()`, 100 t).
 
     Returns (stats, info): stats a dict of (B,) arrays (STATS, plus the grid columns and
     "ok"), info the timings: wall and compile time [s], aggregate and single-run
@@ -168,12 +175,12 @@ def run_monte_carlo(
         raise ValueError(f"need horizon > settle >= 0 s, got horizon {horizon}, settle {settle}")
     if not (isinstance(chunk, int) and chunk >= 1):
         raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
-    model, ctrl, crane, state0 = _setup()
+    model, ctrl, crane, state0 = _setup(payload)
     heading = float(ctrl.start[2])
     solver = default_solver(model, rtol)
     ts = jnp.arange(0.0, horizon + dt / 2, dt)
     chunk = min(chunk, size)
-    args = _canonical((model, ctrl, state0, crane))
+    args = canonical((model, ctrl, state0, crane))
     pieces, steps, times = [], [], []
     compile_s = 0.0
     bar = None
@@ -235,13 +242,16 @@ def _count_compile(event, duration, **_):
 jax.monitoring.register_event_duration_secs_listener(_count_compile)
 
 
-def measure_real_time_factors(grid, horizon=300.0, settle=100.0, chunk=64, rtol=1e-4):
+def measure_real_time_factors(
+    grid, horizon=300.0, settle=100.0, chunk=64, rtol=1e-4, payload: PayloadParams | None = None
+):
     """One member alone, then the whole grid in chunks; returns (stats, info) with the
     single-run and aggregate real-time factors (simulated s per wall s, compile time
     excluded) and the compile time [s], read from JAX's tracing and compile events."""
     one = {k: v[:1] for k, v in grid.items()}
-    _, single = run_monte_carlo(one, horizon, settle, chunk=1, rtol=rtol, progress=False)
-    stats, info = run_monte_carlo(grid, horizon, settle, chunk=chunk, rtol=rtol)
+    options = dict(rtol=rtol, payload=payload)
+    _, single = run_monte_carlo(one, horizon, settle, chunk=1, progress=False, **options)
+    stats, info = run_monte_carlo(grid, horizon, settle, chunk=chunk, **options)
     run = info["solve_time_s"] - info["compile_time_s"]
     single_run = single["solve_time_s"] - single["compile_time_s"]
     info["single_run_real_time_factor"] = horizon / single_run
@@ -412,6 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--settle", type=float, default=100.0, help="start transient left out of the statistics [s]"
     )
     parser.add_argument("--chunk", type=int, default=64, help="members per batched solve")
+    add_payload_argument(parser)
     parser.add_argument("--max-roll", type=float, default=3.0, help="limit [deg]")
     parser.add_argument("--max-tension", type=float, default=1000.0, help="limit [kN]")
     parser.add_argument("--max-footprint", type=float, default=2.0, help="limit [m]")
@@ -422,13 +433,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        payload = payload_argument(args)
         limits = Limits(args.max_roll, args.max_tension, args.max_footprint)
         grid = sea_grid(args.seeds, args.hs, args.tp, args.relative)
         print(
             f"monte carlo: {len(grid['seed'])} sea states x {args.horizon:g} s, "
             f"chunks of {min(args.chunk, len(grid['seed']))}"
         )
-        stats, info = measure_real_time_factors(grid, args.horizon, args.settle, args.chunk)
+        stats, info = measure_real_time_factors(
+            grid, args.horizon, args.settle, args.chunk, payload=payload
+        )
     except ValueError as err:
         print(f"monte_carlo: error: {err}", file=sys.stderr)
         return 2

@@ -16,20 +16,30 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vesselsim.closed_loop import (
+from vesselsim.control.observer import measurement_noise
+from vesselsim.hydro import Environment
+from vesselsim.reference import (
+    PAYLOAD_MASS,
+    SEA_HS,
+    SEA_TP,
+    case_study_initial,
+    case_study_schedule,
+    default_dp_controller,
+    reference_environment,
+    reference_model,
+    reference_payload,
+    reference_wire,
+)
+from vesselsim.simulate import canonical
+from vesselsim.system import (
     ClosedLoopState,
     DPController,
-    default_dp_controller,
+    JointHold,
+    VesselModel,
+    default_joint_hold,
     initial_closed_loop_state,
 )
-from vesselsim.control.observer import measurement_noise
-from vesselsim.control.reference_filter import case_study_initial, case_study_schedule
-from vesselsim.crane_wire import static_tip_force
-from vesselsim.dp_runs import reference_environment
-from vesselsim.hydro import Environment
-from vesselsim.reference import SEA_HS, SEA_TP, reference_crane_angles
-from vesselsim.simulate import _canonical
-from vesselsim.system import JointHold, VesselModel, default_joint_hold, reference_model
+from vesselsim.wire import PayloadParams, WireParams, static_tip_load
 
 CASES = ("unloaded", "loaded")
 MODES = {"unloaded": ("unloaded",), "robust": ("unloaded", "loaded")}
@@ -37,17 +47,28 @@ MODES = {"unloaded": ("unloaded",), "robust": ("unloaded", "loaded")}
 NOISE_SIGMA = (0.5, 0.5, np.deg2rad(0.1))
 
 
-def quasi_static_load_model() -> VesselModel:
-    """The reference model with the payload as a point mass at the crane tip.
+def quasi_static_load_model(wire: WireParams | None = None) -> VesselModel:
+    """The reference model with the load of `wire` (default: the reference wire and 100 t
+    payload) as a point mass at the crane tip: the documented quasi-static reduction of
+    the wire-and-payload model.
 
-    The mass is the static top tension over g, (payload + wire) mass minus buoyancy, at
-    the reference pose.
+    The mass is `static_tip_load`: the static top tension over g, (payload + wire) mass
+    minus buoyancy, at the reference pose. `vesselsim.with_static_tip_load` maps such a
+    mass back onto the payload's `PayloadParams`, so an identified load runs in the case
+    study with the full wire.
     """
-    loaded = reference_model(wire=True)
-    mb, hydro = loaded.multibody, loaded.hydro
-    q = jnp.zeros(mb.n).at[6:].set(reference_crane_angles())
-    force = static_tip_force(loaded.wire, mb, loaded.tip, q, hydro.rho, hydro.g)
-    return with_tip_mass(reference_model(wire=False), force[2] / hydro.g)
+    loaded = reference_model(wire=reference_wire() if wire is None else wire)
+    hydro = loaded.hydro
+    load = static_tip_load(
+        loaded.wire, loaded.tip_position(reference_pose(loaded)), hydro.rho, hydro.g
+    )
+    return with_tip_mass(reference_model(wire=False), load)
+
+
+def reference_pose(model: VesselModel) -> jnp.ndarray:
+    """The vessel at the origin, level, the crane at `model.crane_pose`: where the
+    quasi-static load is taken."""
+    return jnp.zeros(model.n).at[6:].set(model.crane_pose)
 
 
 def with_tip_mass(model: VesselModel, mass) -> VesselModel:
@@ -109,16 +130,17 @@ def make_batch(
     dt: float = 1.0,
     hs=SEA_HS,
     tp=SEA_TP,
-    headings_deg=(0.0,),
+    waves_from_deg=(0.0,),
     noise: bool = False,
     base: DPController | None = None,
+    wire: WireParams | None = None,
 ) -> Batch:
     """Members (case, seed, Hs, Tp, heading) for every combination; the §13 manoeuvre.
 
     cases: subset of ("unloaded", "loaded"); seeds: sea-state seeds (wave phases and
     measurement noise); horizon [s] from the start of the case study (the northward move
     starts at 100 s); dt: save step [s] of the cost; hs [m], tp [s]: scalars or sequences;
-    headings_deg: waves from [deg, compass]. noise: add position and heading sensor
+    waves_from_deg: waves from [deg, compass]. noise: add position and heading sensor
     noise (NOISE_SIGMA). It is off by default: with it on, the fixed-step cost was measured
     to jump by up to 1e-3 of its value for a 5e-5 change in a gain (a line scan), so
     neither finite differences nor the descent see a smooth function; without it the
@@ -126,7 +148,8 @@ def make_batch(
     still the disturbance, and the observer still filters the wave motion out of the
     position it is given. base: the controller whose thrusters,
     reference model and schedule are used (default: `default_dp_controller` with the §13
-    schedule, smooth saturations for gradients).
+    schedule, smooth saturations for gradients). wire: the wire and payload whose
+    quasi-static load the "loaded" members carry (default: the reference wire, 100 t).
     """
     cases = tuple(cases)
     bad = [c for c in cases if c not in CASES]
@@ -137,7 +160,7 @@ def make_batch(
     seeds = [int(s) for s in np.atleast_1d(seeds)]
     hs_list = [float(h) for h in np.atleast_1d(hs)]
     tp_list = [float(t) for t in np.atleast_1d(tp)]
-    headings = [float(h) for h in np.atleast_1d(headings_deg)]
+    headings = [float(h) for h in np.atleast_1d(waves_from_deg)]
     for name, values, low in (("hs", hs_list, 0.0), ("tp", tp_list, 1.0)):
         if any(not (v >= low and np.isfinite(v)) for v in values):
             raise ValueError(f"{name} must be finite and >= {low:g}, got {values}")
@@ -147,7 +170,7 @@ def make_batch(
         )
     ts = jnp.arange(0.0, horizon + dt / 2, dt)
     noise_ts = jnp.arange(0.0, horizon + 2.0, 1.0)
-    models = {"unloaded": reference_model(wire=False), "loaded": quasi_static_load_model()}
+    models = {"unloaded": reference_model(wire=False), "loaded": quasi_static_load_model(wire)}
     start = {c: initial_closed_loop_state(models[c], base) for c in set(cases)}
     holds = {c: default_joint_hold(models[c], start[c].q[6:]) for c in set(cases)}
     members, labels = [], []
@@ -170,5 +193,38 @@ def make_batch(
                         )
                         labels.append(f"{case} seed {seed} Hs {h:g} m Tp {t:g} s from {heading:g}°")
     stacked = [_stack([m[i] for m in members]) for i in range(5)]
-    models_b, envs_b, states_b, holds_b, noises_b = _canonical(tuple(stacked))
+    models_b, envs_b, states_b, holds_b, noises_b = canonical(tuple(stacked))
     return Batch(models_b, envs_b, states_b, holds_b, noises_b, ts, base, tuple(labels))
+
+
+def add_tuning_arguments(parser, horizon: float) -> None:
+    """The options every tuner shares: tuning and held-out seeds, the cost horizon [s] and
+    the payload of the loaded case."""
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="tuning seeds")
+    parser.add_argument(
+        "--heldout-seeds",
+        type=int,
+        nargs="+",
+        default=[100, 101],
+        help="seeds never seen in tuning, for the comparison with the defaults",
+    )
+    parser.add_argument("--horizon", type=float, default=horizon, help="cost horizon [s]")
+    add_payload_argument(parser)
+
+
+def add_payload_argument(parser) -> None:
+    """--payload-mass KG: the steel payload of the loaded case (`payload_argument`)."""
+    parser.add_argument(
+        "--payload-mass",
+        type=float,
+        default=PAYLOAD_MASS,
+        metavar="KG",
+        help="dry mass of the steel payload of the loaded case [kg] (default 100000)",
+    )
+
+
+def payload_argument(args) -> PayloadParams:
+    """The `PayloadParams` of --payload-mass; ValueError naming the option if out of range."""
+    if not 0 <= args.payload_mass < np.inf:
+        raise ValueError(f"--payload-mass must be >= 0 kg and finite, got {args.payload_mass}")
+    return reference_payload(args.payload_mass)

@@ -38,14 +38,8 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from vesselsim.closed_loop import (
-    ClosedLoopState,
-    DPController,
-    default_dp_controller,
-    initial_closed_loop_state,
-    solve_closed_loop,
-)
-from vesselsim.crane_gains import (
+from vesselsim.control.crane import CraneController, default_crane_controller
+from vesselsim.control.design import (
     CraneDesign,
     apply_crane_design,
     check_crane_design,
@@ -54,13 +48,19 @@ from vesselsim.crane_gains import (
     load_crane_gains,
     save_crane_gains,
 )
-from vesselsim.crane_wire import CraneController, default_crane_controller
-from vesselsim.dp_runs import reference_environment
 from vesselsim.hydro import Environment
-from vesselsim.simulate import _canonical
-from vesselsim.system import VesselModel, reference_model
+from vesselsim.reference import (
+    default_dp_controller,
+    reference_environment,
+    reference_model,
+    reference_wire,
+)
+from vesselsim.simulate import canonical, solve_closed_loop
+from vesselsim.system import ClosedLoopState, DPController, VesselModel, initial_closed_loop_state
+from vesselsim.wire import PayloadParams
 
-from .design import _logit
+from .design import logit
+from .scenarios import add_tuning_arguments, payload_argument
 from .tune_dp import TuningResult, descend, score_designs
 
 MOVE_DEG = (20.0, -5.0, 5.0)  # set-point change of slew, luff, jib [deg]
@@ -98,18 +98,25 @@ class CraneBatch(eqx.Module):
     labels: tuple[str, ...] = eqx.field(static=True)
 
 
-def make_crane_batch(seeds=(0,), horizon: float = DEFAULT_HORIZON, dt: float = 0.5) -> CraneBatch:
-    """The loaded crane move in the reference sea for each seed; cost saved every `dt` s.
+def make_crane_batch(
+    seeds=(0,),
+    horizon: float = DEFAULT_HORIZON,
+    dt: float = 0.5,
+    payload: PayloadParams | None = None,
+) -> CraneBatch:
+    """The loaded crane move in the reference sea for each seed, `payload` on the wire
+    (default: the reference 100 t); cost saved every `dt` s.
 
     The drive gains are placed on the unloaded crane's inertia at the set-point, as the
-    case study places them (`vesselsim.case_study`), so a tuned design carries over to
+    case study places them (`vesselsim.run_case_study`), so a tuned design carries over to
     `vesselsim case-study --crane-gains` unchanged.
     """
     if not horizon > 0 or not dt > 0 or dt > horizon:
         raise ValueError(f"horizon and dt must be > 0 s with dt <= horizon, got {horizon}, {dt}")
     seeds = [int(s) for s in np.atleast_1d(seeds)]
     dp = default_dp_controller(smooth=True)
-    model = reference_model(wire=True)
+    # Smooth slack law: the cost's gradient reaches through a wire that may go slack.
+    model = reference_model(wire=reference_wire(payload=payload, smooth=True))
     q0 = initial_closed_loop_state(model, dp).q
     setpoint = q0[6:] + jnp.deg2rad(jnp.asarray(MOVE_DEG))
     # The wire is not part of the multibody: this is the unloaded crane's inertia.
@@ -118,7 +125,7 @@ def make_crane_batch(seeds=(0,), horizon: float = DEFAULT_HORIZON, dt: float = 0
     inertia = joint_inertia(model.multibody, setpoint)
     members = [(model, reference_environment(s), state, crane, inertia) for s in seeds]
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *members)
-    models, envs, states, cranes, inertias = _canonical(stacked)
+    models, envs, states, cranes, inertias = canonical(stacked)
     ts = jnp.arange(0.0, horizon + dt / 2, dt)
     labels = tuple(f"loaded crane move, seed {s}" for s in seeds)
     return CraneBatch(models, envs, states, cranes, inertias, ts, dp, labels)
@@ -130,7 +137,7 @@ def to_params(design: CraneDesign) -> dict:
     return {
         "log_omega_n": jnp.log(design.omega_n),
         "log_zeta": jnp.log(design.zeta),
-        "logit_integral": _logit(design.integral_ratio / (2.0 * design.zeta)),
+        "logit_integral": logit(design.integral_ratio / (2.0 * design.zeta)),
         "log_reference_omega": jnp.log(design.reference_omega),
     }
 
@@ -201,13 +208,15 @@ def tune(
     initial: CraneDesign | None = None,
     progress: bool = True,
     dt: float = DEFAULT_DT,
+    payload: PayloadParams | None = None,
 ) -> TuningResult:
-    """Adam on θ over the loaded crane move for `seeds`; returns the best design seen."""
+    """Adam on θ over the loaded crane move for `seeds`, `payload` on the wire (default:
+    the reference 100 t); returns the best design seen."""
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
     if not learning_rate > 0:
         raise ValueError(f"learning_rate must be > 0, got {learning_rate}")
-    batch = make_crane_batch(seeds, horizon)
+    batch = make_crane_batch(seeds, horizon, payload=payload)
     initial = default_crane_design() if initial is None else initial
 
     def loss(theta):
@@ -221,10 +230,15 @@ def tune(
 
 
 def evaluate(
-    designs: dict[str, CraneDesign], seeds, horizon=DEFAULT_HORIZON, dt=DEFAULT_DT, weights=None
+    designs: dict[str, CraneDesign],
+    seeds,
+    horizon=DEFAULT_HORIZON,
+    dt=DEFAULT_DT,
+    weights=None,
+    payload: PayloadParams | None = None,
 ):
-    """Cost and terms of each design on `seeds` (e.g. held-out ones)."""
-    batch = make_crane_batch(seeds, horizon)
+    """Cost and terms of each design on `seeds` (e.g. held-out ones), `payload` on the wire."""
+    batch = make_crane_batch(seeds, horizon, payload=payload)
     weights = weights or CraneWeights()
     return score_designs(designs, lambda d: batch_cost(d, batch, weights, dt), batch.labels)
 
@@ -235,15 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Tune the crane drive and reference-model gains on the loaded case, "
         "by gradient descent through the closed-loop simulation.",
     )
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="tuning seeds")
-    parser.add_argument(
-        "--heldout-seeds",
-        type=int,
-        nargs="+",
-        default=[100, 101],
-        help="seeds never seen in tuning, for the comparison with the defaults",
-    )
-    parser.add_argument("--horizon", type=float, default=DEFAULT_HORIZON, help="cost horizon [s]")
+    add_tuning_arguments(parser, horizon=DEFAULT_HORIZON)
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--learning-rate", type=float, default=0.1)
     parser.add_argument("--dt", type=float, default=DEFAULT_DT, help="fixed solver step [s]")
@@ -265,12 +271,23 @@ def main(argv=None) -> int:
         )
         return 2
     try:
+        payload = payload_argument(args)
+    except ValueError as err:
+        print(f"tune_crane: error: {err}", file=sys.stderr)
+        return 2
+    try:
         initial = load_crane_gains(args.initial) if args.initial else None
     except ValueError as err:
         print(f"tune_crane: error: --initial: {err}", file=sys.stderr)
         return 2
     result = tune(
-        args.seeds, args.horizon, args.iterations, args.learning_rate, initial=initial, dt=args.dt
+        args.seeds,
+        args.horizon,
+        args.iterations,
+        args.learning_rate,
+        initial=initial,
+        dt=args.dt,
+        payload=payload,
     )
     if not result.history:
         print(
@@ -281,7 +298,7 @@ def main(argv=None) -> int:
         return 1
     designs = {"default": default_crane_design(), "tuned": result.design}
     try:
-        scores = evaluate(designs, args.heldout_seeds, args.horizon, args.dt)
+        scores = evaluate(designs, args.heldout_seeds, args.horizon, args.dt, payload=payload)
     except RuntimeError as err:
         print(f"tune_crane: error: on the held-out seeds: {err}", file=sys.stderr)
         return 1

@@ -23,11 +23,13 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from vesselsim.gains import Design, default_design, load_gains, save_gains
+from vesselsim.control.design import Design, default_design, load_gains, save_gains
+from vesselsim.reference import reference_wire
+from vesselsim.wire import PayloadParams
 
 from .cost import DEFAULT_DT, CostWeights, batch_cost
 from .design import from_params, to_params
-from .scenarios import CASES, MODES, make_batch
+from .scenarios import CASES, MODES, add_tuning_arguments, make_batch, payload_argument
 
 DEFAULT_WEIGHTS = CostWeights()
 # s: fixed step with the load at the tip (dt = 0.05 s diverged there, 0.02 s did not).
@@ -60,13 +62,14 @@ def tune(
     progress: bool = True,
     dt: float = DEFAULT_DT,
     batch=None,
+    payload: PayloadParams | None = None,
 ) -> TuningResult:
     """Adam on θ over the batch of `mode` × `seeds`; returns the best design seen.
 
     mode: "unloaded" or "robust"; seeds: sea-state seeds for tuning; horizon [s];
     iterations >= 1; learning_rate > 0 (in θ, i.e. relative change of a gain per step);
     dt: the fixed solver step [s]. batch: a prepared `make_batch(...)` (overrides mode,
-    seeds and horizon).
+    seeds and horizon). payload: the load of the "loaded" members (default: 100 t).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
@@ -75,7 +78,7 @@ def tune(
     if not learning_rate > 0:
         raise ValueError(f"learning_rate must be > 0, got {learning_rate}")
     if batch is None:
-        batch = make_batch(MODES[mode], seeds, horizon)
+        batch = make_batch(MODES[mode], seeds, horizon, wire=reference_wire(payload=payload))
     initial = default_design() if initial is None else initial
 
     def loss(th):
@@ -143,13 +146,20 @@ def descend(value_and_grad, theta, iterations, learning_rate, progress=True, nam
 
 
 def evaluate(
-    designs: dict[str, Design], cases, seeds, horizon=300.0, dt=DEFAULT_DT, weights=DEFAULT_WEIGHTS
+    designs: dict[str, Design],
+    cases,
+    seeds,
+    horizon=300.0,
+    dt=DEFAULT_DT,
+    weights=DEFAULT_WEIGHTS,
+    payload: PayloadParams | None = None,
 ):
-    """Cost and terms of each design on the batch `cases` × `seeds` (e.g. held-out seeds).
+    """Cost and terms of each design on the batch `cases` × `seeds` (e.g. held-out seeds),
+    the loaded members carrying `payload` (default: 100 t).
 
     Returns {name: {"cost": mean J, "terms": {term: mean}, "per_member": [J, ...]}}.
     """
-    batch = make_batch(cases, seeds, horizon)
+    batch = make_batch(cases, seeds, horizon, wire=reference_wire(payload=payload))
     return score_designs(designs, lambda d: batch_cost(d, batch, weights, dt=dt), batch.labels)
 
 
@@ -175,15 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Tune the DP PID and observer gains through the closed-loop simulation.",
     )
     parser.add_argument("--mode", default="unloaded", choices=list(MODES))
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="tuning seeds")
-    parser.add_argument(
-        "--heldout-seeds",
-        type=int,
-        nargs="+",
-        default=[100, 101],
-        help="seeds never seen in tuning, for the comparison with the defaults",
-    )
-    parser.add_argument("--horizon", type=float, default=300.0, help="cost horizon [s]")
+    add_tuning_arguments(parser, horizon=300.0)
     parser.add_argument("--iterations", type=int, default=20)
     parser.add_argument("--learning-rate", type=float, default=0.05)
     parser.add_argument("--out", default="results/tuning/dp_gains.json", help="gains file")
@@ -257,6 +259,11 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return 2
+    try:
+        payload = payload_argument(args)
+    except ValueError as err:
+        print(f"tune_dp: error: {err}", file=sys.stderr)
+        return 2
     dt = args.dt or (LOADED_DT if "loaded" in MODES[args.mode] else DEFAULT_DT)
     try:
         initial = load_gains(args.initial, TP) if args.initial else None
@@ -271,6 +278,7 @@ def main(argv=None) -> int:
         args.learning_rate,
         initial=initial,
         dt=dt,
+        payload=payload,
     )
     if not result.history:
         print(
@@ -287,6 +295,7 @@ def main(argv=None) -> int:
             args.heldout_seeds,
             args.horizon,
             dt=dt,
+            payload=payload,
         )
     except RuntimeError as err:
         print(f"tune_dp: error: on the held-out seeds: {err}", file=sys.stderr)

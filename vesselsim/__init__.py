@@ -1,5 +1,19 @@
 """vesselsim: a differentiable JAX simulator of an offshore vessel carrying a crane.
 
+The vessel and its crane are one rigid multibody (`multibody`); every other subsystem
+connects to it through a port. One evaluation of the model (`system.closed_loop_rhs`) is
+a pipeline: `ports.kinematics` computes ω = B⁻¹p, the link frames, f_p and every port's
+position, velocity and Jacobian once; each subsystem (`hydro`, `thrusters`, `wire`,
+`control`) reads its port and returns its port force (`ports.Forces`); `ports.quasi_forces`
+applies Jᵀ in one place and names each contribution (`Signals.quasi_forces`).
+
+Layout: `kinematics`, `multibody`, `ports` (the port step), `hydro/`, `thrusters`, `wire`,
+`control/` (reference models, DP, allocation, thrust control, observer, crane drives,
+`design`: gains and their files), `system` (the model: plant, controllers, state, vector
+fields), `simulate` (every solve and the chunked driver), `reference` (MODEL.md §12–13,
+imported by no core module), `studies/` (case study, DP runs, their I/O and figures),
+`analysis` (metrics), `constants`, `cli`. Everything a user needs is exported here.
+
 Importing vesselsim turns on JAX's float64 mode: the physics mixes 1e7 kg masses with
 millimetre wire stretches, and implicit solves of the stiff wire fail in float32.
 
@@ -28,9 +42,7 @@ _jax.config.update("jax_enable_x64", True)
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    ".case_study": ("CaseStudyResult", "run_case_study"),
-    ".crane_wire": ("CraneController", "default_crane_controller"),
-    ".hydro": ("BoxHull", "Environment", "Hydrodynamics", "SeaState", "jonswap", "sea_state"),
+    ".constants": ("GRAVITY", "RHO_WATER", "STEEL_DENSITY"),
     ".kinematics": (
         "alpha_transpose",
         "beta",
@@ -56,15 +68,86 @@ _EXPORTS = {
         "point_velocity",
         "quasi_acceleration",
     ),
-    ".reference": ("reference_crane_angles", "reference_multibody"),
-    ".simulate": ("SimulationError", "Trajectory", "simulate_multibody", "solve_multibody"),
+    ".ports": ("Forces", "Kinematics", "Port", "QuasiForces", "kinematics", "quasi_forces"),
+    ".hydro": ("BoxHull", "Environment", "Hydrodynamics", "SeaState", "jonswap", "sea_state"),
+    ".thrusters": ("ThrusterParams",),
+    ".wire": (
+        "PayloadParams",
+        "WireParams",
+        "WireState",
+        "static_tip_load",
+        "with_static_tip_load",
+    ),
+    ".control": ("measurement_noise",),
+    ".control.crane": ("CraneController", "default_crane_controller"),
+    ".control.design": (
+        "CRANE_DESIGN_FIELDS",
+        "DESIGN_FIELDS",
+        "CraneDesign",
+        "Design",
+        "apply_crane_design",
+        "apply_design",
+        "check_crane_design",
+        "check_design",
+        "default_crane_design",
+        "default_design",
+        "joint_inertia",
+        "load_crane_gains",
+        "load_gains",
+        "save_crane_gains",
+        "save_gains",
+    ),
     ".system": (
+        "ClosedLoop",
+        "ClosedLoopRun",
+        "ClosedLoopState",
+        "DPController",
         "JointHold",
+        "Signals",
         "VesselModel",
-        "reference_model",
-        "simulate_free_floating",
+        "closed_loop_rhs",
+        "free_floating_force",
+        "default_joint_hold",
+        "initial_closed_loop_state",
+        "solve_static_equilibrium",
         "static_equilibrium",
     ),
+    ".simulate": (
+        "SimulationError",
+        "Trajectory",
+        "canonical",
+        "check_run",
+        "default_solver",
+        "run_in_chunks",
+        "simulate_dp",
+        "simulate_free_floating",
+        "simulate_multibody",
+        "solve_closed_loop",
+        "solve_multibody",
+        "solver_name",
+    ),
+    ".reference": (
+        "PAYLOAD_MASS",
+        "SEA_FROM_DEG",
+        "SEA_HS",
+        "SEA_TP",
+        "WIRE_LENGTH",
+        "case_study_initial",
+        "case_study_schedule",
+        "default_dp_controller",
+        "reference_crane_angles",
+        "reference_crane_controller",
+        "reference_environment",
+        "reference_model",
+        "reference_multibody",
+        "reference_payload",
+        "reference_sea_state",
+        "reference_thrusters",
+        "reference_wire",
+    ),
+    ".studies.case_study": ("CaseStudyResult", "run_case_study"),
+    ".studies.io": ("format_summary_table", "write_results"),
+    ".cli": ("enable_compilation_cache",),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 

@@ -101,25 +101,27 @@ def run_dp_command(kind: str, args) -> dict:
     import json
     import time
 
-    from . import analysis, dp_runs
+    from .studies import dp_runs, figures
 
     out = _writable_dir(args.out)
     start = time.perf_counter()
     if kind == "station-keeping":
         run, summary = dp_runs.run_station_keeping(
-            args.duration, args.seed, args.hs, args.tp, args.heading, progress=True
+            args.duration, args.seed, args.hs, args.tp, args.waves_from, progress=True
         )
     else:
-        run, summary = dp_runs.run_manoeuvre(args.duration, args.seed, progress=True)
+        run, summary = dp_runs.run_manoeuvre(
+            args.duration, args.seed, args.hs, args.tp, args.waves_from, progress=True
+        )
     summary["wall_time_s"] = time.perf_counter() - start
     summary["steps"] = int(run.num_steps)
     print(f"vesselsim {kind}: {args.duration:g} s, reference vessel + crane, reference sea")
     _print_summary(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     for name, fig in [
-        ("fig15_position_heading_roll.png", analysis.figure_positions(run)),
-        ("fig16_velocities.png", analysis.figure_velocities(run)),
-        ("fig17_power_energy.png", analysis.figure_power(run)),
+        ("fig15_position_heading_roll.png", figures.figure_positions({kind: run})),
+        ("fig16_velocities.png", figures.figure_velocities({kind: run})),
+        ("fig17_power_energy.png", figures.figure_power({kind: run})),
     ]:
         fig.savefig(out / name, dpi=110)
     print(f"  wrote {out}/summary.json and 3 figures")
@@ -148,20 +150,21 @@ def enable_compilation_cache() -> str:
 def run_case_study_command(args) -> dict:
     """`case-study`: run, print the summary table, write results.nc, summary.json, figures
     and report.md to --out."""
-    from . import case_study, case_study_io
+    from .studies import case_study
+    from .studies import io as case_study_io
 
     out = _writable_dir(args.out)
     cases = list(case_study.CASES) if args.case == "both" else [args.case]
     enable_compilation_cache()
     print(
         f"vesselsim case-study: {', '.join(cases)}; {args.duration:g} s; Hs {args.hs:g} m, "
-        f"Tp {args.tp:g} s, waves from {args.heading:g}°, seed {args.seed}"
+        f"Tp {args.tp:g} s, waves from {args.waves_from:g}°, seed {args.seed}; "
+        f"payload {args.payload_mass / 1e3:g} t on {args.wire_length:g} m of wire"
     )
     dp = None
     if args.gains is not None:
-        from .closed_loop import default_dp_controller
-        from .control.reference_filter import case_study_initial, case_study_schedule
-        from .gains import apply_design, load_gains
+        from .control.design import apply_design, load_gains
+        from .reference import case_study_initial, case_study_schedule, default_dp_controller
 
         try:
             design = load_gains(args.gains, args.tp)
@@ -174,23 +177,27 @@ def run_case_study_command(args) -> dict:
         print(f"  DP and observer gains from {args.gains}")
     crane_design = None
     if args.crane_gains is not None:
-        from .crane_gains import load_crane_gains
+        from .control.design import load_crane_gains
 
         try:
             crane_design = load_crane_gains(args.crane_gains)
         except ValueError as err:
             raise UserError(f"--crane-gains: {err}") from None
         print(f"  crane drive and reference-model gains from {args.crane_gains}")
+    from .reference import reference_payload
+
     result = case_study.run_case_study(
         cases,
         args.duration,
         args.seed,
         args.hs,
         args.tp,
-        args.heading,
+        args.waves_from,
         progress=True,
         dp=dp,
         crane_design=crane_design,
+        payload=reference_payload(args.payload_mass),
+        wire_length=args.wire_length,
     )
     # Which gains the run used goes into results.nc and report.md with its other parameters.
     result.info["dp_gains"] = str(args.gains) if args.gains else "default"
@@ -213,6 +220,23 @@ def _nonnegative(name: str, value: float) -> float:
     return value
 
 
+def _add_run_arguments(cmd, duration: float) -> None:
+    """--duration, --seed and the sea state: the options every simulation command shares."""
+    cmd.add_argument("--duration", type=float, default=duration, help="simulated time [s]")
+    cmd.add_argument("--seed", type=int, default=0, help="sea-state seed (wave phases)")
+    cmd.add_argument("--hs", type=float, default=1.5, help="significant wave height [m]")
+    cmd.add_argument("--tp", type=float, default=8.0, help="peak period [s]")
+    cmd.add_argument(
+        "--waves-from",
+        "--heading",
+        dest="waves_from",
+        type=float,
+        default=0.0,
+        help="direction the waves come from [deg, compass: 0 from the north, 90 from the "
+        "east] (--heading is the same)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vesselsim", description="Differentiable simulator of an offshore crane vessel."
@@ -228,11 +252,17 @@ def build_parser() -> argparse.ArgumentParser:
     case.add_argument(
         "--case", default="both", help="loaded, unloaded or both (default: both, one batch)"
     )
-    case.add_argument("--duration", type=float, default=3000.0, help="simulated time [s]")
-    case.add_argument("--seed", type=int, default=0, help="sea-state seed (wave phases)")
-    case.add_argument("--hs", type=float, default=1.5, help="significant wave height [m]")
-    case.add_argument("--tp", type=float, default=8.0, help="peak period [s]")
-    case.add_argument("--heading", type=float, default=0.0, help="waves from [deg, compass]")
+    _add_run_arguments(case, 3000.0)
+    case.add_argument(
+        "--payload-mass",
+        type=float,
+        default=100e3,
+        metavar="KG",
+        help="dry mass of the steel payload on the wire [kg] (default 100000)",
+    )
+    case.add_argument(
+        "--wire-length", type=float, default=40.0, metavar="M", help="wire length [m]"
+    )
     case.add_argument("--out", default="results/case-study", help="output directory")
     case.add_argument(
         "--gains",
@@ -255,11 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("manoeuvre", 2500.0, "the case-study DP manoeuvre; overshoot and settling"),
     ]:
         cmd = sub.add_parser(name, help=text)
-        cmd.add_argument("--duration", type=float, default=duration, help="simulated time [s]")
-        cmd.add_argument("--seed", type=int, default=0, help="sea-state seed")
-        cmd.add_argument("--hs", type=float, default=1.5, help="significant wave height [m]")
-        cmd.add_argument("--tp", type=float, default=8.0, help="peak period [s]")
-        cmd.add_argument("--heading", type=float, default=0.0, help="waves from [deg, NED]")
+        _add_run_arguments(cmd, duration)
         cmd.add_argument("--out", default=f"results/{name}", help="output directory")
     return parser
 
@@ -273,6 +299,10 @@ def main(argv: list[str] | None = None) -> int:
             _positive("--duration", args.duration)
             _nonnegative("--hs", args.hs)
             _positive("--tp", args.tp)
+            if not 0 <= args.payload_mass < float("inf"):
+                raise UserError(f"--payload-mass must be >= 0 kg, got {args.payload_mass}")
+            if not 0 < args.wire_length < float("inf"):
+                raise UserError(f"--wire-length must be > 0 m, got {args.wire_length}")
             run_case_study_command(args)
         elif args.command == "demo":
             run_demo(_positive("--duration", args.duration))
@@ -299,7 +329,7 @@ def console_main() -> int:
     are host callbacks, and JAX does not write a compiled solve with a host callback to
     the persistent cache, so every run would compile the batched solve again. Our save
     times are built by us and validated up front, and a failed or non-finite solve is
-    still caught from diffrax's result codes and the state (`closed_loop.check_run`).
+    still caught from diffrax's result codes and the state (`simulate.check_run`).
     """
     if "equinox" not in sys.modules:
         os.environ.setdefault("EQX_ON_ERROR", "nan")

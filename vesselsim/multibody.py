@@ -17,31 +17,49 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from . import _validation as check
+from .constants import GRAVITY
 from .kinematics import alpha_transpose, axis_angle, beta, rotation, skew
 
 JOINT_KINDS = ("revolute", "prismatic")
 
 
-def _scalar(x) -> Array:
-    return jnp.asarray(x, dtype=float)
+def _one_of_joint_kinds(name, kind, link) -> None:
+    if kind not in JOINT_KINDS:
+        raise ValueError(f"{name} must be one of {JOINT_KINDS}, got {kind!r}")
+
+
+def _all_links(name, links, mb) -> None:
+    for i, link in enumerate(links):
+        if not isinstance(link, Link):
+            raise ValueError(f"{name}[{i}] must be a Link, got {type(link).__name__}")
+
+
+_BODY_CHECKS = {
+    "mass": (check.shape(), "positive"),
+    "cg": (check.shape(3), "finite"),
+    "inertia": ("spd",),
+}
+_LINK_CHECKS = {
+    "kind": (_one_of_joint_kinds,),
+    "axis": ("nonzero_vector",),
+    "offset": (check.shape(3), "finite"),
+}
+_MULTIBODY_CHECKS = {"links": (_all_links,)}
 
 
 class RigidBody(eqx.Module):
-    """A rigid body: mass [kg], CG [m] and inertia about the CG [kg·m²], in its own frame."""
+    """A rigid body: mass [kg], CG [m] and inertia about the CG [kg·m²], in its own frame.
 
-    mass: Float[Array, ""]
-    cg: Float[Array, "3"]
-    inertia: Float[Array, "3 3"]
+    `name` only labels error messages.
+    """
 
-    def __init__(self, mass, cg, inertia, *, name: str = "body"):
-        self.mass = _scalar(mass)
-        self.cg = _scalar(cg)
-        self.inertia = _scalar(inertia)
-        check.check_shape(f"{name}.mass", self.mass, ())
-        check.check_positive(f"{name}.mass", self.mass)
-        check.check_shape(f"{name}.cg", self.cg, (3,))
-        check.check_finite(f"{name}.cg", self.cg)
-        check.check_spd(f"{name}.inertia", self.inertia)
+    mass: Float[Array, ""] = eqx.field(converter=check.as_float)
+    cg: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    inertia: Float[Array, "3 3"] = eqx.field(converter=check.as_float)
+    name: str = eqx.field(static=True, default="body", kw_only=True)
+
+    def __check_init__(self):
+        check.check_fields(self, _BODY_CHECKS, prefix=f"{self.name}.")
 
 
 class Link(eqx.Module):
@@ -51,39 +69,35 @@ class Link(eqx.Module):
     and turns about (revolute) or slides along (prismatic) the unit `axis`, given in the
     parent frame. At q_i = 0 the link frame is the parent frame translated to the joint.
     `body` holds the link's mass, its CG in the link frame and its inertia about the CG in
-    link axes.
+    link axes; its name labels the link's error messages.
     """
 
     kind: str = eqx.field(static=True)
     axis: Float[Array, "3"]
-    offset: Float[Array, "3"]
+    offset: Float[Array, "3"] = eqx.field(converter=check.as_float)
     body: RigidBody
 
     def __init__(self, kind: str, axis, offset, mass, cg, inertia, *, name: str = "link"):
-        if kind not in JOINT_KINDS:
-            raise ValueError(f"{name}.kind must be one of {JOINT_KINDS}, got {kind!r}")
         self.kind = kind
-        axis = _scalar(axis)
-        check.check_nonzero_vector(f"{name}.axis", axis)
+        # A zero axis would be NaN once normalised: it is checked before.
+        axis = check.as_float(axis)
+        check.check_value(f"{name}.axis", axis, _LINK_CHECKS["axis"])
         self.axis = axis / jnp.linalg.norm(axis)
-        self.offset = _scalar(offset)
-        check.check_shape(f"{name}.offset", self.offset, (3,))
-        check.check_finite(f"{name}.offset", self.offset)
+        self.offset = offset
         self.body = RigidBody(mass, cg, inertia, name=name)
+
+    def __check_init__(self):
+        check.check_fields(self, _LINK_CHECKS, prefix=f"{self.body.name}.")
 
 
 class Multibody(eqx.Module):
     """The vessel and its chain of links, as one rigid multibody system (MODEL.md §3)."""
 
     vessel: RigidBody
-    links: tuple[Link, ...]
+    links: tuple[Link, ...] = eqx.field(converter=tuple, default=())
 
-    def __init__(self, vessel: RigidBody, links=()):
-        self.vessel = vessel
-        self.links = tuple(links)
-        for i, link in enumerate(self.links):
-            if not isinstance(link, Link):
-                raise ValueError(f"links[{i}] must be a Link, got {type(link).__name__}")
+    def __check_init__(self):
+        check.check_fields(self, _MULTIBODY_CHECKS)
 
     @property
     def n_joints(self) -> int:
@@ -139,8 +153,9 @@ def _body_pose(frames, body: int):
     return frames[body - 1].rotation, frames[body - 1].origin
 
 
-def _point_jacobian(mb: Multibody, frames, body: int, r: Float[Array, "3"]) -> Array:
-    """J_P for the point at r (vessel body frame) fixed on `body`; shape (6, n)."""
+def point_jacobian_in_frames(mb: Multibody, frames, body: int, r: Float[Array, "3"]) -> Array:
+    """J_P (6, n) for the point at r (vessel body frame [m]) fixed on `body`, from the
+    link `frames` of `link_frames` (the port step computes them once)."""
     lin = [jnp.eye(3), -skew(r)]
     ang = [jnp.zeros((3, 3)), jnp.eye(3)]
     for p, link in enumerate(mb.links):
@@ -162,11 +177,17 @@ def _check_body(mb: Multibody, body: int) -> None:
         raise ValueError(f"body must be an int in [0, {mb.n_joints}], got {body!r}")
 
 
+def point_in_frames(mb: Multibody, frames, body: int, point) -> Float[Array, "3"]:
+    """Position [m] in the vessel body frame of `point` (given in `body`'s frame), from
+    the link `frames` of `link_frames`."""
+    _check_body(mb, body)
+    rot, origin = _body_pose(frames, body)
+    return origin + rot @ jnp.asarray(point, dtype=float)
+
+
 def point_in_vessel_frame(mb: Multibody, q, body: int, point) -> Float[Array, "3"]:
     """Position [m] in the vessel body frame of `point` (given in `body`'s frame)."""
-    _check_body(mb, body)
-    rot, origin = _body_pose(link_frames(mb, q), body)
-    return origin + rot @ jnp.asarray(point, dtype=float)
+    return point_in_frames(mb, link_frames(mb, q), body, point)
 
 
 def point_position(mb: Multibody, q, body: int, point) -> Float[Array, "3"]:
@@ -186,7 +207,9 @@ def point_jacobian(mb: Multibody, q, body: int, point) -> Float[Array, "6 n"]:
     _check_body(mb, body)
     frames = link_frames(mb, q)
     rot, origin = _body_pose(frames, body)
-    return _point_jacobian(mb, frames, body, origin + rot @ jnp.asarray(point, dtype=float))
+    return point_jacobian_in_frames(
+        mb, frames, body, origin + rot @ jnp.asarray(point, dtype=float)
+    )
 
 
 def point_velocity(mb: Multibody, q, omega, body: int, point) -> Float[Array, "6"]:
@@ -215,21 +238,26 @@ def inertial_to_body(q, vector_n: Float[Array, "3"]) -> Float[Array, "3"]:
     return rotation(jnp.asarray(q)[3:6]).T @ vector_n
 
 
-def cg_jacobians(mb: Multibody, q: Float[Array, " n"]) -> list[Array]:
-    """Port Jacobians (6, n) of every body's CG, vessel first."""
-    frames = link_frames(mb, q)
+def cg_jacobians(mb: Multibody, q: Float[Array, " n"], frames=None) -> list[Array]:
+    """Port Jacobians (6, n) of every body's CG, vessel first (`frames`: from `link_frames`
+    at q, to reuse them)."""
+    frames = link_frames(mb, q) if frames is None else frames
     out = []
     for i in range(mb.n_joints + 1):
         rot, origin = _body_pose(frames, i)
-        out.append(_point_jacobian(mb, frames, i, origin + rot @ mb.body(i).cg))
+        out.append(point_jacobian_in_frames(mb, frames, i, origin + rot @ mb.body(i).cg))
     return out
 
 
-def mass_matrix(mb: Multibody, q) -> Float[Array, "n n"]:
-    """B(q) = Σ_i J_iᵀ blockdiag(m_i I₃, R_i I_i R_iᵀ) J_i, full and SPD (MODEL.md §3)."""
+def mass_matrix(mb: Multibody, q, frames=None, jacobians=None) -> Float[Array, "n n"]:
+    """B(q) = Σ_i J_iᵀ blockdiag(m_i I₃, R_i I_i R_iᵀ) J_i, full and SPD (MODEL.md §3).
+
+    `frames` and `jacobians` (from `link_frames` and `cg_jacobians` at q) are reused when
+    given, so the port step computes the link frames once.
+    """
     q = check_coordinates(mb, q)
-    frames = link_frames(mb, q)
-    jacobians = cg_jacobians(mb, q)
+    frames = link_frames(mb, q) if frames is None else frames
+    jacobians = cg_jacobians(mb, q, frames) if jacobians is None else jacobians
     out = jnp.zeros((mb.n, mb.n))
     for i, jac in enumerate(jacobians):
         body = mb.body(i)
@@ -294,12 +322,16 @@ def quasi_acceleration(mb: Multibody, q, omega, tau) -> Float[Array, " n"]:
     return acceleration_from_momentum_rate(inertia, q, omega, p_dot)
 
 
-def gravity_quasi_force(mb: Multibody, q, g=9.81) -> Float[Array, " n"]:
-    """Quasi-force of the weights [0, 0, m_i g] (NED) at every CG, through the ports (§5)."""
+def gravity_quasi_force(mb: Multibody, q, g=GRAVITY, jacobians=None) -> Float[Array, " n"]:
+    """Quasi-force of the weights [0, 0, m_i g] (NED) at every CG, through the ports (§5).
+
+    `jacobians`: the CG port Jacobians at q (`cg_jacobians`), reused when given.
+    """
     q = check_coordinates(mb, q)
     down_b = inertial_to_body(q, jnp.array([0.0, 0.0, 1.0]))
+    jacobians = cg_jacobians(mb, q) if jacobians is None else jacobians
     total = jnp.zeros(mb.n)
-    for i, jac in enumerate(cg_jacobians(mb, q)):
+    for i, jac in enumerate(jacobians):
         total = total + jac[0:3].T @ (mb.body(i).mass * g * down_b)
     return total
 

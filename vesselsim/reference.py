@@ -1,17 +1,33 @@
-"""The reference configuration of MODEL.md §12: the case-study vessel and its crane.
+"""The reference configuration of MODEL.md §12 and the scenario of §13.
 
-Every number here is the spec's (read, reconstructed or default, as MODEL.md marks them).
+The case-study vessel, crane, thrusters, wire and payload, the reference sea and current,
+the §13 manoeuvre, and the default controllers tuned for them. Every number here is the
+spec's (read, reconstructed or default, as MODEL.md marks them). This module sits on top
+of the library: it imports the core modules, and no core module imports it.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
+from .constants import GRAVITY, RHO_WATER, STEEL_DENSITY
+from .control.allocation import ThrustAllocation
+from .control.crane import CraneController, default_crane_controller
+from .control.dp import default_dp_gains
+from .control.observer import default_observer_gains
+from .control.reference_filter import StepSchedule, vessel_reference_filter
+from .control.thrust_control import default_thrust_gains
+from .hydro.hull import BoxHull
+from .hydro.model import Environment, Hydrodynamics
+from .hydro.sea import sea_state
+from .hydro.waves import box_bottom_grid
 from .multibody import Link, Multibody, RigidBody
-
-RHO_WATER = 1025.0  # kg/m³
-GRAVITY = 9.81  # m/s²
+from .system import DPController, VesselModel
+from .thrusters import ThrusterParams, duct_fluid_mass
+from .wire import PayloadParams, WireParams
 
 HULL_LENGTH = 107.0  # m
 HULL_BEAM = 22.0  # m
@@ -94,7 +110,7 @@ CRANE_TIP_BODY = 3
 ADDED_MASS_FACTORS = (0.05, 0.2, 1.0, 0.3, 1.0, 0.2)  # of m, m, m, I_xx, I_yy, I_zz
 DAMPING_TIME_CONSTANT = 100.0  # s: surge, sway, yaw damping = (mass + added) / 100 s
 DAMPING_RATIOS = (0.20, 0.05, 0.20)  # heave, roll, pitch, of critical
-DRAG_COEFFICIENT = 1.0
+DRAG_COEFFICIENT = 1.0  # hull, quadratic drag
 DRIFT_COEFFICIENTS = (0.3, 0.5)  # c_surge, c_sway
 PANELS = (100, 5)  # along x, along y: 1.07 m × 4.4 m
 SEA_HS, SEA_TP, SEA_GAMMA, SEA_COMPONENTS = 1.5, 8.0, 3.0, 50
@@ -104,8 +120,6 @@ CURRENT = (-0.2, 0.0, 0.0)  # m/s NED: 0.2 m/s flowing south
 
 def reference_hull():
     """The 107 m × 22 m × 10 m box at its design draught T₀ = m / (ρ L B)."""
-    from .hydro.hull import BoxHull
-
     return BoxHull(HULL_LENGTH, HULL_BEAM, HULL_DEPTH, DESIGN_DRAUGHT)
 
 
@@ -115,9 +129,6 @@ def reference_hydrodynamics():
     Heave, roll and pitch damping are fractions of critical, 2ζ sqrt(K (M + A)), with the
     vessel-alone stiffnesses ρ g A_w, ρ g ∇ GM_T and ρ g ∇ GM_L.
     """
-    from .hydro.model import Hydrodynamics
-    from .hydro.waves import box_bottom_grid
-
     hull = reference_hull()
     vessel = reference_vessel()
     m = VESSEL_MASS
@@ -138,9 +149,212 @@ def reference_hydrodynamics():
     )
 
 
-def reference_sea_state(key, hs=SEA_HS, tp=SEA_TP, from_deg=SEA_FROM_DEG):
-    """JONSWAP Hs 1.5 m, Tp 8 s, γ 3, 50 components, from the north (from_deg 0)."""
-    from .hydro.sea import sea_state
+# --- Reference thrusters (MODEL.md §12) -----------------------------------------------
 
-    towards = np.deg2rad((from_deg + 180.0) % 360.0)
+MAIN_RADIUS, TUNNEL_RADIUS = 1.5, 1.0  # m
+THRUSTER_POWER = 3.5e6  # W, each
+PITCH = 0.5  # rad (28.6°), pitch ratio P/D = 0.7 π tan p ≈ 1.20
+THRUSTER_LIFT_COEFFICIENT, THRUSTER_DRAG_COEFFICIENT = 1.0, 0.8  # blade section
+MAIN_SHAFT_INERTIA, TUNNEL_SHAFT_INERTIA = 5000.0, 1000.0  # kg·m²
+MAIN_SHAFT_FRICTION, TUNNEL_SHAFT_FRICTION = 300.0, 70.0  # N·m·s/rad, ≈ 2 % of P at rating
+MAIN_DUCT_LENGTH = 1.5  # m: Kort nozzle (19A type) with L/D = 0.5
+
+
+def reference_thrusters(rho: float | None = None) -> ThrusterParams:
+    """The three thrusters of MODEL.md §12, in the order [main stbd, main port, bow tunnel].
+
+    Layout (body frame; origin midships at the design waterline, keel at z = T₀ = 5.1184 m,
+    all thrusters 1 m above the keel, z = 4.1184 m):
+      0: main, r = (−50, +7, 4.1184) m, u = +x, R = 1.5 m
+      1: main, r = (−50, −7, 4.1184) m, u = +x, R = 1.5 m
+      2: bow tunnel, r = (+45, 0, 4.1184) m, u = +y (to starboard), R = 1.0 m
+    All: P_max = 3.5 MW, p_0.7 = 0.5 rad, C_L = 1.0, C_D = 0.8 (default; chosen so that a
+    main thruster gives about 400 kN of bollard thrust at rated power, §12: 350–450 kN).
+    J_p = 5000 / 1000 kg·m², d_p = 300 / 70 N·m·s/rad (main / tunnel). Duct water mass
+    m_w = ρ A L_duct with L_duct = 1.5 m for the main nozzles (L/D = 0.5) and L_duct = B =
+    22 m for the tunnel, which runs across the box hull.
+
+    Bollard point at rated power (`bollard_point`, ρ = 1025 kg/m³):
+      main:   T ≈ 405 kN, ω_p ≈ 16.2 rad/s (155 rpm), u_a ≈ 5.3 m/s, Q_m ≈ 216 kN·m
+      tunnel: T ≈ 309 kN, ω_p ≈ 31.9 rad/s (305 rpm), u_a ≈ 6.9 m/s, Q_m ≈ 110 kN·m
+    The model is odd-symmetric in (ω_p, u_a), so reverse bollard thrust is the same in size
+    (symmetric tunnel blades; a simplification for the main propellers).
+    """
+    rho = RHO_WATER if rho is None else rho
+    z = DESIGN_DRAUGHT - 1.0
+    radius = np.array([MAIN_RADIUS, MAIN_RADIUS, TUNNEL_RADIUS])
+    duct_length = np.array([MAIN_DUCT_LENGTH, MAIN_DUCT_LENGTH, HULL_BEAM])
+    return ThrusterParams(
+        position=[[-50.0, 7.0, z], [-50.0, -7.0, z], [45.0, 0.0, z]],
+        direction=[[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        radius=radius,
+        pitch=PITCH,
+        lift_coefficient=THRUSTER_LIFT_COEFFICIENT,
+        drag_coefficient=THRUSTER_DRAG_COEFFICIENT,
+        shaft_inertia=[MAIN_SHAFT_INERTIA, MAIN_SHAFT_INERTIA, TUNNEL_SHAFT_INERTIA],
+        shaft_friction=[MAIN_SHAFT_FRICTION, MAIN_SHAFT_FRICTION, TUNNEL_SHAFT_FRICTION],
+        duct_mass=duct_fluid_mass(radius, duct_length, rho),
+        p_max=THRUSTER_POWER,
+    )
+
+
+def reference_mass_damping3() -> tuple[Float[Array, "3"], Float[Array, "3"]]:
+    """3-DOF (surge, sway, yaw) mass and linear damping of the reference vessel (§12).
+
+    M = rigid + added mass: (m + A11, m + A22, I_zz + A66) [kg, kg, kg·m²];
+    D = the linear damping of those DOFs [kg/s, kg/s, kg·m²/s]. Crane and payload are
+    left out (19 t + 100 t, under 1 % of the vessel's mass): a design model, not the plant.
+    """
+    hydro = reference_hydrodynamics()
+    vessel = reference_vessel()
+    # The CG lies on the body z axis, so I_zz about the CG is I_zz about the origin.
+    rigid = jnp.stack([vessel.mass, vessel.mass, vessel.inertia[2, 2]])
+    idx = jnp.array([0, 1, 5])
+    return rigid + hydro.added_mass[idx], hydro.linear_damping[idx]
+
+
+def case_study_initial() -> Float[Array, "3"]:
+    """Start of the case study (MODEL.md §13): N = 0 m, E = 0 m, ψ = −25° (in rad)."""
+    return jnp.array([0.0, 0.0, np.deg2rad(-25.0)])
+
+
+def case_study_schedule() -> StepSchedule:
+    """The DP manoeuvre of MODEL.md §13, from `case_study_initial()`:
+
+    +80 m north at 100 s, +20 m east at 1100 s, heading to +25° at 1600 s (stop at 3000 s).
+    Targets are absolute (N [m], E [m], ψ [rad]).
+    """
+    psi0, psi1 = np.deg2rad(-25.0), np.deg2rad(25.0)
+    return StepSchedule(
+        times=[100.0, 1100.0, 1600.0],
+        targets=[[80.0, 0.0, psi0], [80.0, 20.0, psi0], [80.0, 20.0, psi1]],
+    )
+
+
+# --- Wire and payload (MODEL.md §11–12) ----------------------------------------------
+
+PAYLOAD_MASS = 100e3  # kg, steel
+WIRE_LENGTH = 40.0  # m
+
+
+def reference_payload(mass=PAYLOAD_MASS, volume=None) -> PayloadParams:
+    """The reference payload of MODEL.md §12: a steel block of `mass` [kg] (100 t),
+    volume `mass` / 7850 kg/m³ unless given [m³], A_p 5.5 m², C_D 1.0, C_a 0.7."""
+    mass = jnp.asarray(mass, dtype=float)
+    volume = mass / STEEL_DENSITY if volume is None else volume
+    return PayloadParams(
+        mass=mass,
+        volume=volume,
+        drag_area=5.5,
+        drag_coefficient=1.0,
+        added_mass_coefficient=0.7,
+    )
+
+
+def reference_wire(
+    n_elements: int = 5,
+    attached=1.0,
+    *,
+    payload: PayloadParams | None = None,
+    length=WIRE_LENGTH,
+    smooth: bool = False,
+) -> WireParams:
+    """The reference wire of MODEL.md §12 carrying `payload` (default `reference_payload()`).
+
+    D_w 0.05 m, L_w `length` (40 m), steel 7850 kg/m³, E 1e11 Pa, ζ 2; C_dn 1.2, C_dt
+    0.05, C_a 1.0. smooth: the wire's slack law (`WireParams.smooth`).
+    """
+    return WireParams(
+        length=length,
+        diameter=0.05,
+        density=STEEL_DENSITY,
+        youngs_modulus=1e11,
+        damping_ratio=2.0,
+        drag_normal=1.2,
+        drag_tangential=0.05,
+        added_mass_coefficient=1.0,
+        payload=reference_payload() if payload is None else payload,
+        attached=attached,
+        n_elements=n_elements,
+        smooth=smooth,
+    )
+
+
+# --- The assembled reference model, environment and controllers ------------------------
+
+
+def reference_model(crane: bool = True, wire: bool | float | WireParams = False) -> VesselModel:
+    """MODEL.md §12: the reference vessel, with its crane unless `crane=False` (k = 0),
+    the crane at its reference angles.
+
+    wire: False for no wire; True (or an `attached` value in [0, 1]) adds the reference
+    wire and 100 t payload (`reference_wire`); or a `WireParams` (another payload or
+    wire). `wire=0.0` keeps the wire in the state but unloaded, so it batches with the
+    loaded model.
+    """
+    mb = reference_multibody() if crane else Multibody(reference_vessel())
+    if isinstance(wire, WireParams):
+        wire_params = wire
+    elif wire is False:
+        wire_params = None
+    else:
+        wire_params = reference_wire(attached=1.0 if wire is True else wire)
+    pose = reference_crane_angles() if crane else None
+    return VesselModel(mb, reference_hydrodynamics(), wire_params, CRANE_TIP, pose)
+
+
+def reference_sea_state(key, hs=SEA_HS, tp=SEA_TP, waves_from_deg=SEA_FROM_DEG):
+    """JONSWAP Hs [m] (1.5), Tp [s] (8), γ 3, 50 components, waves from `waves_from_deg`
+    (compass degrees, 0 = from the north)."""
+    towards = np.deg2rad((waves_from_deg + 180.0) % 360.0)
     return sea_state(hs, tp, SEA_GAMMA, SEA_COMPONENTS, towards, key)
+
+
+def reference_environment(seed=0, hs=SEA_HS, tp=SEA_TP, waves_from_deg=SEA_FROM_DEG):
+    """The reference sea (JONSWAP, phases from `seed`, waves from `waves_from_deg`,
+    compass degrees) and the 0.2 m/s southward current."""
+    return Environment(reference_sea_state(jax.random.key(seed), hs, tp, waves_from_deg), CURRENT)
+
+
+def default_dp_controller(
+    tp: float = SEA_TP,
+    schedule: StepSchedule | None = None,
+    start=None,
+    smooth: bool = False,
+    anti_windup: bool = True,
+) -> DPController:
+    """The reference thrusters with the default gain recipes of every controller.
+
+    DP gains by pole placement on the 3-DOF mass and damping (`default_dp_gains`), the
+    observer by Fossen's recipe for peak period `tp` [s], thrust PI from the bollard
+    point. start (3,): [N m, E m, ψ rad] (default `case_study_initial()`). The default
+    schedule holds `start` (station keeping).
+    """
+    thrusters = reference_thrusters()
+    allocation = ThrustAllocation.from_thrusters(thrusters)
+    mass3, damping3 = reference_mass_damping3()
+    # The command limit is what allocation can deliver on each axis alone.
+    t_max = np.asarray(allocation.t_max)
+    tau_max = np.abs(np.asarray(allocation.matrix)) @ t_max
+    dp = default_dp_gains(mass3, damping3, tau_max=tau_max, smooth=smooth, anti_windup=anti_windup)
+    start = case_study_initial() if start is None else jnp.asarray(start, dtype=float)
+    if schedule is None:
+        schedule = StepSchedule([1e9], [np.asarray(start)])
+    return DPController(
+        thrusters=thrusters,
+        thrust_gains=default_thrust_gains(thrusters),
+        allocation=allocation,
+        reference=vessel_reference_filter(smooth=smooth),
+        schedule=schedule,
+        start=start,
+        dp=dp,
+        observer=default_observer_gains(mass3, damping3, tp),
+        smooth=smooth,
+    )
+
+
+def reference_crane_controller(model: VesselModel | None = None, **options) -> CraneController:
+    """`default_crane_controller` of the reference crane at its reference angles
+    (`options` as there)."""
+    model = reference_model() if model is None else model
+    return default_crane_controller(model.multibody, model.crane_pose, **options)

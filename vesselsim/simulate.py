@@ -1,10 +1,18 @@
-"""Diffrax solves of the rigid multibody under given quasi-forces (MODEL.md §2, eq. 50).
+"""Every solve: the multibody under given quasi-forces, the free-floating vessel and the
+DP closed loop; the solver choice, one chunked driver and the checks of a finished run.
 
-The state is (q, p): q̇ = β(q) B(q)⁻¹ p and ṗ = f_p(q, ω) + τ, with τ the quasi-forces.
+The multibody state is (q, p): q̇ = β(q) B(q)⁻¹ p and ṗ = f_p(q, ω) + τ, with τ the
+quasi-forces (MODEL.md §2, eq. 50). The closed loop is `vesselsim.system`'s model; with a
+wire its solve is IMEX (KenCarp4, the wire implicit) by default.
+
+`solve_*` functions are pure, jittable and differentiable, and report failure in their
+result; `simulate_*` check their inputs, run in chunks with a progress bar where asked,
+and raise `SimulationError` on a failed or diverged solve.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -13,17 +21,32 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 from jaxtyping import Array, Float
 
 from . import _validation as check
+from . import ports
+from .control.crane import CraneController, default_crane_controller
+from .hydro.model import Environment
 from .kinematics import beta
-from .multibody import (
-    Multibody,
-    check_coordinates,
-    gravity_quasi_force,
-    mass_matrix,
-    momentum_rate,
+from .multibody import Multibody, check_coordinates, mass_matrix
+from .system import (
+    ClosedLoop,
+    ClosedLoopRun,
+    ClosedLoopState,
+    DPController,
+    JointHold,
+    VesselModel,
+    closed_loop_explicit_field,
+    closed_loop_rhs,
+    closed_loop_stiff_field,
+    closed_loop_vector_field,
+    default_joint_hold,
+    free_floating_force,
+    initial_closed_loop_state,
+    static_equilibrium,
 )
+from .wire import WireState
 
 QuasiForce = Callable[[Array, Array, Array, Any], Array]
 """forces(t, q, omega, args) -> τ (n,): body-frame force, torque about the origin, joints."""
@@ -53,16 +76,19 @@ def ic_field_inertia(mb: Multibody, added_mass: Array | None) -> Callable[[Array
 
 
 def multibody_vector_field(t, y, args):
-    """d(q, p)/dt for diffrax; args = (mb, added_mass, forces, force_args, g)."""
+    """d(q, p)/dt for diffrax; args = (mb, added_mass, forces, force_args, g).
+
+    The port step (`ports.kinematics`) gives ω, f_p and the CG ports once; gravity enters
+    through the CG ports, `forces` adds its quasi-force.
+    """
     mb, added_mass, forces, force_args, g = args
     q, p = y
-    inertia = ic_field_inertia(mb, added_mass)
-
-    omega = jnp.linalg.solve(inertia(q), p)
-    tau = gravity_quasi_force(mb, q, g)
+    added = jnp.zeros((mb.n, mb.n)) if added_mass is None else added_mass
+    kin = ports.kinematics(mb, added, q, p)
+    tau = jnp.einsum("bin,bi->n", kin.cg[:, 0:3, :], ports.weights(mb, kin, g))
     if forces is not None:
-        tau = tau + forces(t, q, omega, force_args)
-    return beta(q) @ omega, momentum_rate(inertia, q, omega) + tau
+        tau = tau + forces(t, q, kin.omega, force_args)
+    return beta(q) @ kin.omega, kin.momentum_rate + tau
 
 
 @eqx.filter_jit
@@ -128,7 +154,7 @@ def solve_multibody(
     )
 
 
-def _canonical(tree):
+def canonical(tree):
     """Float leaves as strong float64 arrays: Python floats and weakly typed arrays would
     otherwise give a new abstract signature, and so a new compilation, for new numbers."""
 
@@ -185,7 +211,7 @@ def simulate_multibody(
         raise ValueError(f"ts must be a 1-D array of at least 2 times, got shape {ts.shape}")
     if not np.all(np.diff(np.asarray(ts)) > 0):
         raise ValueError("ts must be strictly increasing")
-    mb, force_args, added_mass = _canonical((mb, force_args, added_mass))
+    mb, force_args, added_mass = canonical((mb, force_args, added_mass))
     if added_mass is not None:
         check.check_shape("added_mass", added_mass, (mb.n, mb.n))
     traj = solve_multibody(
@@ -200,3 +226,264 @@ def simulate_multibody(
         **solver_options,
     )
     return check_trajectory(traj)
+
+
+def simulate_free_floating(
+    model: VesselModel,
+    env: Environment,
+    ts,
+    q0=None,
+    omega0=None,
+    hold: JointHold | None = None,
+    **solver_options,
+) -> Trajectory:
+    """The vessel and crane in a sea state and current, with no thrusters.
+
+    Starts by default at static equilibrium and at rest. `ts` [s] are the save times.
+    Gravity acts on every body; buoyancy, damping, current, waves and drift on the hull;
+    the added mass joins the inertia. The crane joints are held at their initial angles
+    by `default_joint_hold` unless another `hold` is given. Returns a `Trajectory` (its
+    kinetic energy includes the added mass).
+    """
+    q0 = static_equilibrium(model) if q0 is None else jnp.asarray(q0, dtype=float)
+    omega0 = jnp.zeros(model.n) if omega0 is None else omega0
+    if hold is None and model.multibody.n_joints > 0:
+        hold = default_joint_hold(model, q0[6:])
+    return simulate_multibody(
+        model.multibody,
+        q0,
+        omega0,
+        ts,
+        free_floating_force,
+        (model, env, hold),
+        gravity=model.hydro.g,
+        added_mass=model.added_mass(),
+        **solver_options,
+    )
+
+
+# --- The closed loop ------------------------------------------------------------------
+
+IMEX_SOLVERS = (diffrax.KenCarp3, diffrax.KenCarp4, diffrax.KenCarp5, diffrax.Sil3)
+
+
+def default_solver(model: VesselModel, rtol: float = 1e-4) -> diffrax.AbstractSolver:
+    """Tsit5 without a wire; with one, KenCarp4 IMEX (the wire implicit).
+
+    Its root finder is diffrax's default chord iteration for rtol >= 1e-5 and Newton (a
+    fresh Jacobian per iteration) below. On the loaded case study at rtol 1e-4
+    (benchmarks/bench_full_model.py) the chord ran 3.4× faster than Newton and was no
+    less accurate; at rtol 1e-6 it kept failing and shrinking the step, as the stiff wire
+    Jacobian turns with the element directions, and Newton is the one that finishes.
+    A traced rtol (tolerances as array leaves) gets the chord.
+    """
+    if model.wire is None:
+        return diffrax.Tsit5()
+    if not check.is_concrete(rtol) or float(rtol) >= 1e-5:
+        return diffrax.KenCarp4()
+    return diffrax.KenCarp4(root_finder=diffrax.with_stepsize_controller_tols(optx.Newton)())
+
+
+def solver_name(solver: diffrax.AbstractSolver) -> str:
+    """A one-line description of `solver` for reports."""
+    if not isinstance(solver, IMEX_SOLVERS):
+        return type(solver).__name__
+    finder = getattr(solver, "root_finder", None)
+    kind = "Newton" if isinstance(finder, optx.Newton) else "chord"
+    return f"{type(solver).__name__} IMEX (wire implicit, {kind})"
+
+
+def closed_loop_terms(solver: diffrax.AbstractSolver, model: VesselModel):
+    """The diffrax terms for `solver`: (explicit, stiff) for an IMEX solver, else one term."""
+    if isinstance(solver, IMEX_SOLVERS):
+        if model.wire is None:
+            raise ValueError(f"{type(solver).__name__} is an IMEX solver: it needs a wire model")
+        return diffrax.MultiTerm(
+            diffrax.ODETerm(closed_loop_explicit_field), diffrax.ODETerm(closed_loop_stiff_field)
+        )
+    return diffrax.ODETerm(closed_loop_vector_field)
+
+
+@eqx.filter_jit
+def solve_closed_loop(
+    model: VesselModel,
+    env: Environment,
+    ctrl: DPController,
+    state0: ClosedLoopState,
+    ts: Float[Array, " T"],
+    crane: CraneController | JointHold | None = None,
+    noise: diffrax.LinearInterpolation | None = None,
+    *,
+    solver: diffrax.AbstractSolver | None = None,
+    rtol: float = 1e-6,
+    atol: float = 1e-6,
+    dt: float | None = None,
+    max_steps: int = 2_000_000,
+) -> ClosedLoopRun:
+    """Pure, jittable, differentiable closed-loop solve saving at `ts` [s].
+
+    solver: default `default_solver(model, rtol)`; an IMEX solver gets the split
+    (`closed_loop_terms`). dt: a fixed step [s] instead of the adaptive PID controller.
+    """
+    solver = default_solver(model, rtol) if solver is None else solver
+    controller = (
+        diffrax.PIDController(rtol=rtol, atol=atol) if dt is None else diffrax.ConstantStepSize()
+    )
+    loop = ClosedLoop(model, env, ctrl, crane, noise)
+    sol = diffrax.diffeqsolve(
+        closed_loop_terms(solver, model),
+        solver,
+        t0=ts[0],
+        t1=ts[-1],
+        dt0=dt,
+        y0=state0,
+        args=loop,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=controller,
+        max_steps=max_steps,
+        throw=False,
+    )
+    signals = jax.vmap(lambda t, s: closed_loop_rhs(t, s, loop)[1])(sol.ts, sol.ys)
+    return ClosedLoopRun(sol.ts, sol.ys, signals, sol.stats["num_steps"], sol.result)
+
+
+def check_times(ts) -> Array:
+    """`ts` as a strictly increasing 1-D float array of at least 2 times [s], or ValueError."""
+    ts = jnp.asarray(ts, dtype=float)
+    if ts.ndim != 1 or ts.shape[0] < 2 or not np.all(np.diff(np.asarray(ts)) > 0):
+        raise ValueError("ts must be a strictly increasing 1-D array of at least 2 times")
+    return ts
+
+
+def simulate_dp(
+    model: VesselModel,
+    env: Environment,
+    ctrl: DPController,
+    ts,
+    q0=None,
+    crane: CraneController | JointHold | None | str = "default",
+    noise=None,
+    progress: bool = False,
+    wire_state: WireState | None = None,
+    **solver_options,
+) -> ClosedLoopRun:
+    """Simulate the DP closed loop, saving at `ts` [s]; raises SimulationError on failure.
+
+    crane: "default" = `default_crane_controller` at the initial joint angles (eq. 99 +
+    110 with load feed-forward); or a `CraneController`, a `JointHold`, or None (free
+    joints). `noise` is an optional `measurement_noise(...)` interpolation. With
+    `progress`, the solve runs in equal chunks of `ts` (one compilation) and a progress
+    bar shows simulated time. `solver_options` go to `solve_closed_loop`.
+    """
+    ts = check_times(ts)
+    if isinstance(crane, str):
+        if crane != "default":
+            raise ValueError(
+                f"crane must be 'default', a CraneController, a JointHold or None, got {crane!r}"
+            )
+        crane = None
+        if model.multibody.n_joints > 0:
+            q_start = initial_closed_loop_state(model, ctrl, q0).q if q0 is None else q0
+            crane = default_crane_controller(
+                model.multibody, jnp.asarray(q_start)[6:], smooth=ctrl.smooth
+            )
+    state0 = initial_closed_loop_state(model, ctrl, q0, crane, wire_state)
+    model, env, ctrl, state0, crane = canonical((model, env, ctrl, state0, crane))
+
+    def solve(state, chunk):
+        return solve_closed_loop(model, env, ctrl, state, chunk, crane, noise, **solver_options)
+
+    return run_in_chunks(solve, state0, ts, progress=progress)
+
+
+def run_in_chunks(
+    solve: Callable[[Any, Array], ClosedLoopRun],
+    state0,
+    ts: Float[Array, " T"],
+    *,
+    progress: bool = False,
+    most: int = 25,
+    batched: bool = False,
+    timings: list | None = None,
+) -> ClosedLoopRun:
+    """The one chunked driver: `solve(state, ts_chunk)` over equal chunks of `ts`.
+
+    Equal chunks share one compilation; each chunk is checked (`check_run`) before the
+    next starts from its last state, so a failure is reported at its time. With
+    `progress`, a bar shows simulated time (one chunk when off and `most` is not given
+    smaller). batched: the runs carry a leading batch axis (time is axis 1). timings: a
+    list that receives each chunk's wall time [s] (the first includes the compile).
+    """
+    count = chunk_count(ts.shape[0] - 1, most) if progress or timings is not None else 1
+    length = (ts.shape[0] - 1) // count
+    bar = progress_bar(float(ts[-1] - ts[0])) if progress else None
+    last = (lambda x: x[:, -1]) if batched else (lambda x: x[-1])
+    runs, state = [], state0
+    try:
+        for i in range(count):
+            chunk = ts[i * length : (i + 1) * length + 1]
+            tick = time.perf_counter()
+            run = jax.block_until_ready(solve(state, chunk))
+            if timings is not None:
+                timings.append(time.perf_counter() - tick)
+            check_run(run, float(chunk[0]))
+            state = jax.tree_util.tree_map(last, run.state)
+            runs.append(run)
+            if bar is not None:
+                bar.update(float(chunk[-1] - chunk[0]))
+    finally:
+        if bar is not None:
+            bar.close()
+    return join_runs(runs, axis=1 if batched else 0)
+
+
+def check_run(run: ClosedLoopRun, t0: float = 0.0) -> None:
+    """Raise SimulationError if any solve of `run` (batched or not) failed or diverged."""
+    ok = np.atleast_1d(np.asarray(run.result == diffrax.RESULTS.successful))
+    if not np.all(ok):
+        what = (
+            diffrax.RESULTS[run.result]
+            if ok.size == 1
+            else f"batch members {np.flatnonzero(~ok).tolist()}"
+        )
+        raise SimulationError(
+            f"the closed-loop solve failed after t ≈ {t0:.1f} s: {what} "
+            f"after {np.asarray(run.num_steps).tolist()} steps"
+        )
+    if not np.all(np.isfinite(np.asarray(run.state.q))):
+        raise SimulationError("the closed-loop solution diverged: non-finite state")
+
+
+def chunk_count(intervals: int, most: int = 25) -> int:
+    """The largest divisor of `intervals` up to `most`: equal chunks share one compilation."""
+    return max(c for c in range(1, most + 1) if intervals % c == 0)
+
+
+def progress_bar(total: float):
+    """A tqdm bar of simulated time, `total` [s]."""
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=total,
+        unit="sim s",
+        bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]",
+    )
+
+
+def join_runs(runs: list[ClosedLoopRun], axis: int = 0) -> ClosedLoopRun:
+    """One run from consecutive chunks (each later chunk repeats its first time); `axis`
+    is the time axis (1 for a batch of runs)."""
+    if len(runs) == 1:
+        return runs[0]
+    later = (slice(None),) * axis + (slice(1, None),)
+
+    def join(*xs):
+        return jnp.concatenate([xs[0]] + [x[later] for x in xs[1:]], axis=axis)
+
+    return ClosedLoopRun(
+        t=join(*[r.t for r in runs]),
+        state=jax.tree_util.tree_map(join, *[r.state for r in runs]),
+        signals=jax.tree_util.tree_map(join, *[r.signals for r in runs]),
+        num_steps=sum(r.num_steps for r in runs),
+        result=runs[-1].result,
+    )

@@ -1,12 +1,35 @@
-"""The assembled physical model: the multibody IC-field with every subsystem on its port.
+"""The model: the plant, its controllers, the state and the vector fields (MODEL.md §2–13).
 
-Vessel + crane (gravity on every body), the hydrodynamics of MODEL.md §5–8 and, optionally,
-the lumped wire and payload hanging from the crane tip (§11). The controllers live in
-`closed_loop.py`.
+The plant (`VesselModel`) is the rigid multibody IC-field of vessel + crane with every
+other subsystem on its ports: hydrostatics, hydrodynamics, waves and drift on the vessel
+origin, gravity on every CG, thrusters on the hull, the lumped wire and payload on the
+crane tip, the crane drives on the joints. `ClosedLoop` adds the environment, the DP
+chain (`DPController`: thrusters, thrust control, allocation, reference model, PID,
+observer) and the crane drives; it is the `args` of every solve.
+
+One evaluation of the right-hand side (`closed_loop_rhs`) is a pipeline (see `ports`):
+
+1. `ports.kinematics`: ω = B⁻¹ p, frames, B, f_p and every port, once;
+2. measurement → observer → DP PID → allocation → thrust control (the controllers see
+   the measured [N, E, ψ] and their own states, never the true state);
+3. each subsystem returns its port force into `ports.Forces`;
+4. `ports.quasi_forces` applies Jᵀ once; ṗ = f_p + their sum, q̇ = β ω.
+
+`Signals` carries every named contribution (`quasi_forces`), so "what did the waves do"
+is `run.signals.quasi_forces.waves`.
+
+Stiffness and the IMEX split: with a wire, the element forces (and the tip force they put
+on the multibody) are stiff, with real eigenvalues down to −10⁴ s⁻¹; everything else is
+not. `closed_loop_stiff_field` is that stiff part and `closed_loop_explicit_field` the
+rest; an IMEX solver (KenCarp3/4/5) takes the first implicitly and the second explicitly
+(`vesselsim.simulate`).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -14,18 +37,56 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import _validation as check
-from .crane_wire import static_tip_force, tip_quasi_force
-from .hydro.model import Environment, Hydrodynamics, hydro_quasi_force
-from .multibody import Multibody, check_coordinates, gravity_quasi_force, mass_matrix
-from .reference import (
-    CRANE_TIP,
-    reference_crane_angles,
-    reference_hydrodynamics,
-    reference_multibody,
-    reference_vessel,
+from . import ports
+from .control.allocation import ThrustAllocation, allocate_saturated
+from .control.crane import CraneController, CraneState, crane_drive, crane_initial_state
+from .control.dp import DPParams, dp_derivative
+from .control.observer import (
+    ObserverParams,
+    ObserverState,
+    observer_derivative,
+    observer_initial_state,
 )
-from .simulate import Trajectory, simulate_multibody
-from .wire import WireParams, reference_wire
+from .control.reference_filter import (
+    ReferenceFilterParams,
+    ReferenceState,
+    StepSchedule,
+    reference_filter_derivative,
+    reference_initial_state,
+    schedule_value,
+)
+from .control.thrust_control import (
+    ThrustControlGains,
+    thrust_controller_derivative,
+    torque_limit,
+)
+from .hydro.model import Environment, Hydrodynamics, hull_loads
+from .kinematics import beta
+from .multibody import (
+    Multibody,
+    check_coordinates,
+    gravity_quasi_force,
+    mass_matrix,
+    point_position,
+)
+from .thrusters import (
+    ThrusterParams,
+    shaft_power,
+    thruster_forces,
+    thruster_state_derivative,
+)
+from .wire import (
+    WireParams,
+    WireState,
+    static_tip_force,
+    tip_loads,
+    tip_wire_derivative,
+    top_force,
+    wire_derivative,
+    wire_initial_state,
+)
+
+# --- The plant ----------------------------------------------------------------------
 
 
 class VesselModel(eqx.Module):
@@ -33,30 +94,49 @@ class VesselModel(eqx.Module):
 
     wire: the wire and payload on the crane tip (`WireParams`), or None (no wire at all).
         Its `attached` leaf switches the load on (1) and off (0) inside one vmap batch.
-    tip: (3,) the crane tip [m] in the frame of the last link (the wire's port).
+    tip: (3,) the crane tip [m] in the frame of the last link (the wire's port); needed
+        with a wire.
+    crane_pose: (k,) the crane's joint coordinates at the start of a run [rad or m]
+        (default 0): the pose statics and initial states are found at.
     """
 
     multibody: Multibody
     hydro: Hydrodynamics
     wire: WireParams | None
-    tip: Float[Array, "3"]
+    tip: Float[Array, "3"] | None
+    crane_pose: Float[Array, " k"]
 
-    def __init__(self, multibody, hydro, wire=None, tip=CRANE_TIP):
+    def __init__(self, multibody, hydro, wire=None, tip=None, crane_pose=None):
         self.multibody = multibody
         self.hydro = hydro
+        k = multibody.n_joints
+        self.crane_pose = jnp.zeros(k) if crane_pose is None else jnp.asarray(crane_pose, float)
+        check.check_shape("crane_pose", self.crane_pose, (k,))
+        check.check_finite("crane_pose", self.crane_pose)
         if wire is not None:
             if not isinstance(wire, WireParams):
                 raise ValueError(f"wire must be a WireParams or None, got {type(wire).__name__}")
             if multibody.n_joints == 0:
                 raise ValueError("a wire needs a crane: the multibody has no joints")
+            if tip is None:
+                raise ValueError("a wire needs the crane tip: give tip (3,) in the last link [m]")
         self.wire = wire
-        self.tip = jnp.asarray(tip, dtype=float)
-        check.check_shape("tip", self.tip, (3,))
-        check.check_finite("tip", self.tip)
+        self.tip = None if tip is None else jnp.asarray(tip, dtype=float)
+        if self.tip is not None:
+            check.check_shape("tip", self.tip, (3,))
+            check.check_finite("tip", self.tip)
 
     @property
     def n(self) -> int:
         return self.multibody.n
+
+    def added_mass(self) -> Float[Array, "n n"]:
+        """B_A (n, n): the hull's added mass, zero on the crane joints (§6)."""
+        return self.hydro.added_mass_matrix(self.n)
+
+    def tip_position(self, q: Float[Array, " n"]) -> Float[Array, "3"]:
+        """NED position [m] of the crane tip at pose q."""
+        return point_position(self.multibody, q, self.multibody.n_joints, self.tip)
 
 
 class JointHold(eqx.Module):
@@ -81,52 +161,306 @@ def default_joint_hold(model: VesselModel, reference, natural_frequency=3.0) -> 
     return JointHold(natural_frequency**2 * inertia, 2.0 * natural_frequency * inertia, reference)
 
 
-def joint_hold_force(mb: Multibody, hold: JointHold, q, omega, g) -> Float[Array, " n"]:
-    """Quasi-force of the `JointHold` drives (zero on the vessel DOFs), shape (n,)."""
-    weight = gravity_quasi_force(mb, q, g)[6:]
-    tau = -weight - hold.stiffness * (q[6:] - hold.reference) - hold.damping * omega[6:]
-    return jnp.zeros(mb.n).at[6:].set(tau)
-
-
-def reference_model(crane: bool = True, wire: bool | float = False) -> VesselModel:
-    """MODEL.md §12: the reference vessel, with its crane unless `crane=False` (k = 0).
-
-    wire: False for no wire; True (or an `attached` value in [0, 1]) adds the reference
-    wire and 100 t payload (`reference_wire`). `wire=0.0` keeps the wire in the state but
-    unloaded, so it batches with the loaded model.
-    """
-    mb = reference_multibody() if crane else Multibody(reference_vessel())
-    wire_params = None
-    if wire is not False:
-        wire_params = reference_wire(attached=1.0 if wire is True else wire)
-    return VesselModel(mb, reference_hydrodynamics(), wire_params)
+def joint_hold_torque(hold: JointHold, q, omega, gravity_joints) -> Float[Array, " k"]:
+    """Torques (k,) of the `JointHold` drives; `gravity_joints` (k,) are the joint rows of
+    the weights' quasi-force at q."""
+    return -gravity_joints - hold.stiffness * (q[6:] - hold.reference) - hold.damping * omega[6:]
 
 
 def free_floating_force(t, q, omega, args) -> Float[Array, " n"]:
     """`QuasiForce` of the free-floating vessel: args = (model, env, hold or None)."""
     model, env, hold = args
-    tau = hydro_quasi_force(t, q, omega, (model.hydro, env))
+    mb = model.multibody
+    tau = ports.vessel_wrench(q.shape[0], sum(hull_loads(model.hydro, env, t, q, omega)))
     if hold is not None:
-        tau = tau + joint_hold_force(model.multibody, hold, q, omega, model.hydro.g)
+        weight = gravity_quasi_force(mb, q, model.hydro.g)[6:]
+        tau = tau.at[6:].add(joint_hold_torque(hold, q, omega, weight))
     return tau
 
 
-def _hydrostatic_residual(model: VesselModel, q: Array) -> Array:
+# --- The controllers and the closed loop --------------------------------------------
+
+
+class DPController(eqx.Module):
+    """Thrusters and the whole DP control chain; every gain is an array leaf.
+
+    `start` (3,) is the set-point before the schedule's first step [N m, E m, ψ rad].
+    `smooth` (static) selects the smooth saturations of the DP chain, for gradients (the
+    wire's slack law is the wire's own, `WireParams.smooth`).
+    """
+
+    thrusters: ThrusterParams
+    thrust_gains: ThrustControlGains
+    allocation: ThrustAllocation
+    reference: ReferenceFilterParams
+    schedule: StepSchedule
+    start: Float[Array, "3"]
+    dp: DPParams
+    observer: ObserverParams
+    smooth: bool = eqx.field(static=True, default=False)
+
+
+class ClosedLoop(eqx.Module):
+    """Everything a closed-loop solve reads besides its state: its `args`.
+
+    plant: the `VesselModel`. env: the sea and current. dp: the `DPController`.
+    crane: a `CraneController` (eq. 99 + 110), a `JointHold`, or None (free joints).
+    noise: a measurement-noise interpolation of [N, E, ψ] (`measurement_noise`) or None.
+    """
+
+    plant: VesselModel
+    env: Environment
+    dp: DPController
+    crane: CraneController | JointHold | None = None
+    noise: diffrax.LinearInterpolation | None = None
+
+
+class ClosedLoopState(eqx.Module):
+    """Everything that integrates. Shapes: n = 6 + k DOFs, m thrusters."""
+
+    q: Float[Array, " n"]  # generalised coordinates [m, rad]
+    p: Float[Array, " n"]  # quasi-momentum of the IC-field (added mass included)
+    shaft_speed: Float[Array, " m"]  # ω_p [rad/s]
+    duct_speed: Float[Array, " m"]  # u_a [m/s]
+    thrust_integral: Float[Array, " m"]  # ∫ e_T dt [N·s]
+    reference: ReferenceState  # x_d, ẋ_d (N, E, ψ)
+    dp_integral: Float[Array, "3"]  # ∫ e dt, NED [m·s, m·s, rad·s]
+    observer: ObserverState
+    energy: Float[Array, ""]  # ∫ Σ |P_i| dt [J]
+    saturated_time: Float[Array, " m"]  # time each thruster spent at its torque limit [s]
+    crane: CraneState | None = None  # crane reference model and PI integral (k,)
+    wire: WireState | None = None  # wire nodes 1..N_e (N_e, 3), NED
+
+
+class Signals(eqx.Module):
+    """What a right-hand side computes on the way, for outputs and plots (per time)."""
+
+    omega: Array  # quasi-velocities (n,)
+    eta_d: Array  # reference x_d (3,)
+    eta_d_dot: Array  # (3,)
+    eta_hat: Array  # observer η̂ (3,)
+    nu_hat: Array  # observer ν̂ (3,)
+    measurement: Array  # y (3,)
+    tau_command: Array  # τ_c body (3,)
+    thrust_command: Array  # T_c (m,)
+    thrust: Array  # T (m,)
+    motor_torque: Array  # Q_m (m,)
+    power: Array  # P = Q_m ω_p (m,)
+    saturated: Array  # 1 where Q_m is at its limit (m,)
+    quasi_forces: ports.QuasiForces  # every subsystem's J_Pᵀ F_P (n,) each
+    crane_reference: Array | None = None  # q_cd (k,) [rad]
+    crane_torque: Array | None = None  # drive torques τ_c (k,) [N·m], feed-forward included
+    tip_position: Array | None = None  # crane tip, NED (3,) [m]
+    tip_force: Array | None = None  # force of the wire on the tip, NED (3,) [N]
+    tension: Array | None = None  # element tensions T_1..T_N_e (N_e,) [N]
+
+
+def _smooth_flag(x, smooth):
+    return jax.nn.sigmoid(50.0 * x) if smooth else jnp.where(x > 0, 1.0, 0.0)
+
+
+def _feedforward(crane) -> Array | float:
+    """The crane drives' load feed-forward share (0 without a `CraneController`)."""
+    return crane.load_feedforward if isinstance(crane, CraneController) else 0.0
+
+
+def _kinematics(loop: ClosedLoop, state: ClosedLoopState, momentum_rate: bool) -> ports.Kinematics:
+    plant = loop.plant
+    return ports.kinematics(
+        plant.multibody,
+        plant.added_mass(),
+        state.q,
+        state.p,
+        tip=plant.tip if plant.wire is not None else None,
+        thruster_points=loop.dp.thrusters.position if momentum_rate else None,
+        momentum_rate=momentum_rate,
+    )
+
+
+def closed_loop_rhs(
+    t, state: ClosedLoopState, loop: ClosedLoop, part: str = "all"
+) -> tuple[ClosedLoopState, Signals]:
+    """(d state/dt, signals) of the closed loop at time t [s].
+
+    part (static): "all", or "explicit" = all but `closed_loop_stiff_field`.
+    """
+    plant, env, ctrl, crane = loop.plant, loop.env, loop.dp, loop.crane
+    mb, hydro = plant.multibody, plant.hydro
+    n = mb.n
+    kin = _kinematics(loop, state, momentum_rate=True)
+    q, omega = kin.q, kin.omega
+
+    # Measurement and observer (the controller never sees the true state).
+    y = jnp.stack([q[0], q[1], q[5]])
+    if loop.noise is not None:
+        y = y + loop.noise.evaluate(t)
+    ref_out, d_reference = reference_filter_derivative(
+        ctrl.reference, state.reference, schedule_value(ctrl.schedule, t, ctrl.start, ctrl.smooth)
+    )
+    tau_c, d_dp = dp_derivative(
+        ctrl.dp, state.dp_integral, ref_out.x, ref_out.dx, state.observer.eta, state.observer.nu
+    )
+    obs_out, d_observer = observer_derivative(ctrl.observer, state.observer, y, tau_c)
+
+    # Allocation, local thrust control, thruster dynamics on their ports.
+    tp = ctrl.thrusters
+    thrust_cmd = allocate_saturated(ctrl.allocation, tau_c, smooth=ctrl.smooth)
+    thrust, _ = thruster_forces(tp, state.shaft_speed, state.duct_speed, hydro.rho)
+    q_motor, d_thrust_int = thrust_controller_derivative(
+        ctrl.thrust_gains,
+        state.thrust_integral,
+        thrust_cmd,
+        thrust,
+        state.shaft_speed,
+        tp.p_max,
+        smooth=ctrl.smooth,
+    )
+    current_b = kin.rotation.T @ env.current  # uniform: the same at every hull port
+    u_t = jnp.sum(tp.direction * (kin.thrusters.velocity - current_b[None, :]), axis=1)
+    d_shaft, d_duct = thruster_state_derivative(
+        tp, state.shaft_speed, state.duct_speed, q_motor, u_t, hydro.rho
+    )
+    power = shaft_power(q_motor, state.shaft_speed)
+    limit = torque_limit(state.shaft_speed, tp.p_max, ctrl.thrust_gains.q_max, smooth=ctrl.smooth)
+    saturated = _smooth_flag(jnp.abs(q_motor) - 0.999 * limit, ctrl.smooth)
+
+    # The hull, the crane drives and the wire.
+    hull = hull_loads(hydro, env, t, q, omega, kin.rotation)
+    weights = ports.weights(mb, kin, hydro.g)
+    drives = jnp.zeros(n - 6)
+    d_crane = None
+    extra = {}
+    if isinstance(crane, CraneController):
+        drives, d_crane, crane_ref = crane_drive(crane, mb, kin, state.crane, hydro.g)
+        extra["crane_reference"] = crane_ref.x
+    elif isinstance(crane, JointHold):
+        gravity_joints = jnp.einsum("bin,bi->n", kin.cg[:, 0:3, 6:], weights)
+        drives = joint_hold_torque(crane, q, omega, gravity_joints)
+    wire_force, d_wire = jnp.zeros(3), None
+    feedforward = _feedforward(crane)
+    if plant.wire is not None:
+        w, tip_pos, tip_vel = state.wire, kin.tip.position, kin.tip_velocity_ned
+        # The explicit part leaves the element forces (and so the tip force) to the stiff one.
+        d_pos, d_vel = wire_derivative(
+            plant.wire,
+            w.pos,
+            w.vel,
+            tip_pos,
+            tip_vel,
+            env.current,
+            hydro.rho,
+            hydro.g,
+            part="all" if part == "all" else "nonstiff",
+        )
+        d_wire = WireState(d_pos, d_vel)
+        tip_force, tensions = tip_loads(plant.wire, w, tip_pos, tip_vel)
+        if part == "all":
+            wire_force = tip_force
+        extra.update(tip_position=tip_pos, tip_force=tip_force, tension=tensions)
+    if isinstance(crane, CraneController):
+        # What the drives deliver includes the load feed-forward of the measured tip load.
+        load = ports.tip_quasi_force(kin, extra["tip_force"])[6:] if plant.wire is not None else 0.0
+        extra["crane_torque"] = drives - feedforward * load
+
+    forces = ports.Forces(
+        gravity=weights,
+        restoring=hull.restoring,
+        hydrodynamics=hull.hydrodynamics,
+        waves=hull.waves,
+        drift=hull.drift,
+        thrusters=tp.direction * thrust[:, None],
+        wire=wire_force,
+        wire_feedforward=jnp.asarray(feedforward, dtype=float),
+        drives=drives,
+    )
+    quasi = ports.quasi_forces(kin, forces)
+    d_state = ClosedLoopState(
+        q=beta(q) @ omega,
+        p=kin.momentum_rate + quasi.total(),
+        shaft_speed=d_shaft,
+        duct_speed=d_duct,
+        thrust_integral=d_thrust_int,
+        reference=d_reference,
+        dp_integral=d_dp,
+        observer=d_observer,
+        energy=jnp.sum(jnp.sqrt(power**2 + 1.0)) if ctrl.smooth else jnp.sum(jnp.abs(power)),
+        saturated_time=saturated,
+        crane=d_crane,
+        wire=d_wire,
+    )
+    signals = Signals(
+        omega=omega,
+        eta_d=ref_out.x,
+        eta_d_dot=ref_out.dx,
+        eta_hat=obs_out.eta,
+        nu_hat=obs_out.nu,
+        measurement=y,
+        tau_command=tau_c,
+        thrust_command=thrust_cmd,
+        thrust=thrust,
+        motor_torque=q_motor,
+        power=power,
+        saturated=saturated,
+        quasi_forces=quasi,
+        **extra,
+    )
+    return d_state, signals
+
+
+def closed_loop_vector_field(t, state, loop: ClosedLoop, part: str = "all"):
+    """diffrax vector field of the DP closed loop (`part` as in `closed_loop_rhs`)."""
+    return closed_loop_rhs(t, state, loop, part)[0]
+
+
+def closed_loop_explicit_field(t, state, loop: ClosedLoop):
+    """The non-stiff part: everything but `closed_loop_stiff_field`."""
+    return closed_loop_rhs(t, state, loop, "explicit")[0]
+
+
+def closed_loop_stiff_field(t, state, loop: ClosedLoop):
+    """The stiff part of the IMEX split: the wire element forces on the nodes (with ẋ = v)
+    and on the crane tip, with the drives' load feed-forward. Zero for every other state."""
+    plant, hydro = loop.plant, loop.plant.hydro
+    kin = _kinematics(loop, state, momentum_rate=False)
+    d_wire, force = tip_wire_derivative(
+        plant.wire,
+        state.wire,
+        kin.tip.position,
+        kin.tip_velocity_ned,
+        loop.env.current,
+        hydro.rho,
+        hydro.g,
+        part="stiff",
+    )
+    tau = ports.tip_quasi_force(kin, force, _feedforward(loop.crane))
+    zeros = jax.tree_util.tree_map(jnp.zeros_like, state)
+    return eqx.tree_at(lambda s: (s.p, s.wire), zeros, (tau, d_wire))
+
+
+# --- Statics and the initial state --------------------------------------------------
+
+
+def hydrostatic_residual(model: VesselModel, q: Array) -> Array:
     """Net heave force and roll, pitch moments of weights, buoyancy and the hanging wire (3,)."""
     mb, hydro = model.multibody, model.hydro
     tau = gravity_quasi_force(mb, q, hydro.g)
     zero = jnp.zeros(model.n)
-    tau = tau + hydro_quasi_force(0.0, q, zero, (hydro, Environment()))
+    tau = tau + ports.vessel_wrench(model.n, sum(hull_loads(hydro, Environment(), 0.0, q, zero)))
     if model.wire is not None:
-        force = static_tip_force(model.wire, mb, model.tip, q, hydro.rho, hydro.g)
-        tau = tau + tip_quasi_force(mb, model.tip, q, force)
+        force = static_tip_force(model.wire, model.tip_position(q), hydro.rho, hydro.g)
+        kin = ports.kinematics(mb, model.added_mass(), q, zero, tip=model.tip, momentum_rate=False)
+        tau = tau + ports.tip_quasi_force(kin, force)
     return tau[2:5]
 
 
 @eqx.filter_jit
-def _equilibrium_newton(model: VesselModel, q_guess: Array) -> Array:
+def solve_static_equilibrium(model: VesselModel, q_guess: Array) -> Array:
+    """Heave, roll and pitch of `q_guess` (n,) set by 12 Newton steps on
+    `hydrostatic_residual`; jittable and traceable in the model, unchecked (see
+    `static_equilibrium`)."""
+
     def residual(x):
-        return _hydrostatic_residual(model, q_guess.at[2:5].set(x))
+        return hydrostatic_residual(model, q_guess.at[2:5].set(x))
 
     def step(x, _):
         return x - jnp.linalg.solve(jax.jacfwd(residual)(x), residual(x)), None
@@ -139,51 +473,90 @@ def static_equilibrium(model: VesselModel, q_guess=None) -> Float[Array, " n"]:
     """Heave, roll and pitch at which weights and buoyancy balance in calm water.
 
     A wire hangs at rest from the tip and loads it with its net weight. The other
-    coordinates (position, heading, crane joints) are kept from `q_guess` (default: at the
-    origin, heading 0, crane at its reference angles).
+    coordinates (position, heading, crane joints) are kept from `q_guess` (n,) (default:
+    at the origin, heading 0, crane at `model.crane_pose`). RuntimeError if no balance is
+    found.
     """
     if q_guess is None:
-        q_guess = jnp.zeros(model.n)
-        if model.multibody.n_joints == 3:
-            q_guess = q_guess.at[6:].set(reference_crane_angles())
+        q_guess = jnp.zeros(model.n).at[6:].set(model.crane_pose)
     q_guess = check_coordinates(model.multibody, q_guess, "q_guess")
-    q = _equilibrium_newton(model, q_guess)
-    resid = np.asarray(_hydrostatic_residual(model, q))
+    q = solve_static_equilibrium(model, q_guess)
+    resid = np.asarray(hydrostatic_residual(model, q))
     weight = float(model.hydro.rho * model.hydro.g * model.hydro.hull.displacement())
     if not np.all(np.isfinite(resid)) or np.max(np.abs(resid[0])) > 1e-6 * weight:
         raise RuntimeError(f"no hydrostatic equilibrium found: residual {resid.tolist()}")
     return q
 
 
-def simulate_free_floating(
+def initial_closed_loop_state(
     model: VesselModel,
-    env: Environment,
-    ts,
+    ctrl: DPController,
     q0=None,
-    omega0=None,
-    hold: JointHold | None = None,
-    **solver_options,
-) -> Trajectory:
-    """The vessel and crane in a sea state and current, with no thrusters.
+    crane: CraneController | JointHold | None = None,
+    wire_state: WireState | None = None,
+) -> ClosedLoopState:
+    """At rest at `q0` (default: hydrostatic equilibrium at the controller's start pose,
+    crane joints at `model.crane_pose`).
 
-    Starts by default at static equilibrium and at rest. `ts` [s] are the save times.
-    Gravity acts on every body; buoyancy, damping, current, waves and drift on the hull;
-    the added mass joins the inertia. The crane joints are held at their initial angles
-    by `default_joint_hold` unless another `hold` is given. Returns a `Trajectory` (its
-    kinetic energy includes the added mass).
+    A wire starts hanging at rest below the tip (or at `wire_state`, checked against the
+    tip: ValueError if it does not belong there). A `CraneController` starts with its
+    reference on the initial joint angles and its integral holding the static joint load
+    its model does not know (the vessel's heel, the load share not fed forward), so the
+    loop starts in equilibrium.
     """
-    q0 = static_equilibrium(model) if q0 is None else jnp.asarray(q0, dtype=float)
-    omega0 = jnp.zeros(model.n) if omega0 is None else omega0
-    if hold is None and model.multibody.n_joints > 0:
-        hold = default_joint_hold(model, q0[6:])
-    return simulate_multibody(
-        model.multibody,
-        q0,
-        omega0,
-        ts,
-        free_floating_force,
-        (model, env, hold),
-        gravity=model.hydro.g,
-        added_mass=model.hydro.added_mass_matrix(model.n),
-        **solver_options,
+    if q0 is None:
+        guess = jnp.zeros(model.n).at[jnp.array([0, 1, 5])].set(ctrl.start)
+        guess = guess.at[6:].set(model.crane_pose)
+        q0 = static_equilibrium(model, guess)
+    q0 = jnp.asarray(q0, dtype=float)
+    mb, hydro = model.multibody, model.hydro
+    m = ctrl.thrusters.position.shape[0]
+    eta0 = jnp.stack([q0[0], q0[1], q0[5]])
+    wire = None
+    if model.wire is not None:
+        tip = model.tip_position(q0)
+        wire = wire_initial_state(model.wire, tip, hydro.rho, hydro.g, wire_state)
+    crane_state = None
+    if isinstance(crane, CraneController):
+        crane_state = crane_initial_state(q0[6:])
+        zero = jnp.zeros(mb.n)
+        kin = ports.kinematics(
+            mb,
+            model.added_mass(),
+            q0,
+            zero,
+            tip=model.tip if model.wire is not None else None,
+        )
+        tau_model, _, _ = crane_drive(crane, mb, kin, crane_state, hydro.g)
+        need = -gravity_quasi_force(mb, q0, hydro.g)[6:]
+        if wire is not None:
+            force = top_force(model.wire, wire.pos, wire.vel, kin.tip.position, jnp.zeros(3))
+            load = ports.tip_quasi_force(kin, force)[6:]
+            need = need - (1.0 - crane.load_feedforward) * load
+        ki = crane.gains.ki
+        integral = jnp.where(ki > 0, (tau_model - need) / jnp.where(ki > 0, ki, 1.0), 0.0)
+        crane_state = CraneState(crane_state.reference, integral)
+    return ClosedLoopState(
+        q=q0,
+        p=jnp.zeros(model.n),
+        shaft_speed=jnp.zeros(m),
+        duct_speed=jnp.zeros(m),
+        thrust_integral=jnp.zeros(m),
+        reference=reference_initial_state(eta0),
+        dp_integral=jnp.zeros(3),
+        observer=observer_initial_state(eta0),
+        energy=jnp.zeros(()),
+        saturated_time=jnp.zeros(m),
+        crane=crane_state,
+        wire=wire,
     )
+
+
+class ClosedLoopRun(eqx.Module):
+    """Saved closed-loop states and signals; leading axis is time (T)."""
+
+    t: Array
+    state: ClosedLoopState
+    signals: Signals
+    num_steps: Array
+    result: Any

@@ -32,9 +32,41 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import _validation as check
+from .constants import RHO_WATER
 
 # Below |V| = 1e-12 m/s the inflow angle is undefined; the forces there are < 1e-20 N.
 _V2_MIN = 1e-24
+
+
+def _nonzero_rows(name, value, obj) -> None:
+    if check.is_concrete(value):
+        lengths = np.linalg.norm(np.asarray(value), axis=1)
+        if not np.all(lengths > 0):
+            bad = np.flatnonzero(~(lengths > 0)).tolist()
+            raise ValueError(
+                f"{name} must be non-zero vectors, got zero length for thrusters {bad}: "
+                f"{np.asarray(value).tolist()}"
+            )
+
+
+def _per_thruster(value, m: int):
+    arr = check.as_float(value)
+    return jnp.full((m,), arr) if arr.ndim == 0 else arr
+
+
+_PER_THRUSTER = check.shape("m")
+_CHECKS = {
+    "position": (check.shape("m", 3, nonempty=True, noun="thrusters"), "finite"),
+    "direction": (check.shape("m", 3), "finite", _nonzero_rows),
+    "radius": (_PER_THRUSTER, "positive"),
+    "pitch": (_PER_THRUSTER, "positive", (0.0, float(np.pi / 2))),
+    "lift_coefficient": (_PER_THRUSTER, "nonnegative"),
+    "drag_coefficient": (_PER_THRUSTER, "nonnegative"),
+    "shaft_inertia": (_PER_THRUSTER, "positive"),
+    "shaft_friction": (_PER_THRUSTER, "nonnegative"),
+    "duct_mass": (_PER_THRUSTER, "positive"),
+    "p_max": (_PER_THRUSTER, "positive"),
+}
 
 
 class ThrusterParams(eqx.Module):
@@ -78,51 +110,22 @@ class ThrusterParams(eqx.Module):
         duct_mass,
         p_max,
     ):
-        position = jnp.asarray(position, dtype=float)
-        direction = jnp.asarray(direction, dtype=float)
-        if position.ndim != 2 or position.shape[1] != 3 or position.shape[0] < 1:
-            raise ValueError(
-                f"position must have shape (m, 3) with m >= 1 thrusters, got {position.shape}"
-            )
-        m = position.shape[0]
-        check.check_shape("direction", direction, (m, 3))
-        check.check_finite("position", position)
-        check.check_finite("direction", direction)
-        if check.is_concrete(direction):
-            lengths = np.linalg.norm(np.asarray(direction), axis=1)
-            if not np.all(lengths > 0):
-                bad = np.flatnonzero(~(lengths > 0)).tolist()
-                raise ValueError(
-                    f"direction must be non-zero vectors, got zero length for thrusters {bad}: "
-                    f"{np.asarray(direction).tolist()}"
-                )
-        self.position = position
+        # m comes from the layout, and a zero direction would be NaN once normalised: the
+        # layout is checked before it is used.
+        self.position = check.as_float(position)
+        m = check.check_value("position", self.position, _CHECKS["position"])["m"]
+        direction = check.as_float(direction)
+        check.check_value("direction", direction, _CHECKS["direction"], m=m)
         self.direction = direction / jnp.linalg.norm(direction, axis=1, keepdims=True)
+        self.radius, self.pitch, self.lift_coefficient, self.drag_coefficient = (
+            _per_thruster(x, m) for x in (radius, pitch, lift_coefficient, drag_coefficient)
+        )
+        self.shaft_inertia, self.shaft_friction, self.duct_mass, self.p_max = (
+            _per_thruster(x, m) for x in (shaft_inertia, shaft_friction, duct_mass, p_max)
+        )
 
-        def per_thruster(name, value):
-            arr = jnp.asarray(value, dtype=float)
-            if arr.ndim == 0:
-                arr = jnp.full((m,), arr)
-            check.check_shape(name, arr, (m,))
-            return arr
-
-        self.radius = per_thruster("radius", radius)
-        self.pitch = per_thruster("pitch", pitch)
-        self.lift_coefficient = per_thruster("lift_coefficient", lift_coefficient)
-        self.drag_coefficient = per_thruster("drag_coefficient", drag_coefficient)
-        self.shaft_inertia = per_thruster("shaft_inertia", shaft_inertia)
-        self.shaft_friction = per_thruster("shaft_friction", shaft_friction)
-        self.duct_mass = per_thruster("duct_mass", duct_mass)
-        self.p_max = per_thruster("p_max", p_max)
-        check.check_positive("radius", self.radius)
-        check.check_positive("pitch", self.pitch)
-        check.check_in_range("pitch", self.pitch, 0.0, float(np.pi / 2))
-        check.check_nonnegative("lift_coefficient", self.lift_coefficient)
-        check.check_nonnegative("drag_coefficient", self.drag_coefficient)
-        check.check_positive("shaft_inertia", self.shaft_inertia)
-        check.check_nonnegative("shaft_friction", self.shaft_friction)
-        check.check_positive("duct_mass", self.duct_mass)
-        check.check_positive("p_max", self.p_max)
+    def __check_init__(self):
+        check.check_fields(self, _CHECKS)
 
     @property
     def count(self) -> int:
@@ -135,7 +138,7 @@ class ThrusterParams(eqx.Module):
         return jnp.pi * self.radius**2
 
 
-def duct_fluid_mass(radius, duct_length, rho=1025.0) -> Float[Array, " m"]:
+def duct_fluid_mass(radius, duct_length, rho=RHO_WATER) -> Float[Array, " m"]:
     """m_w = ρ A L_duct [kg]: the water column in a duct of radius R and length L_duct [m]."""
     radius = jnp.asarray(radius, dtype=float)
     return rho * jnp.pi * radius**2 * jnp.asarray(duct_length, dtype=float)
@@ -258,7 +261,7 @@ def _polish(f, x):
     return x0 - value / slope
 
 
-def bollard_point(params: ThrusterParams, rho=1025.0, power=None) -> BollardPoint:
+def bollard_point(params: ThrusterParams, rho=RHO_WATER, power=None) -> BollardPoint:
     """Bollard steady state (u_T = 0, ω̇_p = u̇_a = 0) of every thruster at shaft power P [W].
 
     power: (m,) or scalar; defaults to P_max. Closed form: in the steady duct equation
@@ -296,55 +299,4 @@ def bollard_point(params: ThrusterParams, rho=1025.0, power=None) -> BollardPoin
         torque=c_torque * omega * omega,
         q_motor=q_motor,
         power=q_motor * omega,
-    )
-
-
-# --- Reference thrusters (MODEL.md §12) -----------------------------------------------
-
-MAIN_RADIUS, TUNNEL_RADIUS = 1.5, 1.0  # m
-THRUSTER_POWER = 3.5e6  # W, each
-PITCH = 0.5  # rad (28.6°), pitch ratio P/D = 0.7 π tan p ≈ 1.20
-LIFT_COEFFICIENT, DRAG_COEFFICIENT = 1.0, 0.8
-MAIN_SHAFT_INERTIA, TUNNEL_SHAFT_INERTIA = 5000.0, 1000.0  # kg·m²
-MAIN_SHAFT_FRICTION, TUNNEL_SHAFT_FRICTION = 300.0, 70.0  # N·m·s/rad, ≈ 2 % of P at rating
-MAIN_DUCT_LENGTH = 1.5  # m: Kort nozzle (19A type) with L/D = 0.5
-
-
-def reference_thrusters(rho: float | None = None) -> ThrusterParams:
-    """The three thrusters of MODEL.md §12, in the order [main stbd, main port, bow tunnel].
-
-    Layout (body frame; origin midships at the design waterline, keel at z = T₀ = 5.1184 m,
-    all thrusters 1 m above the keel, z = 4.1184 m):
-      0: main, r = (−50, +7, 4.1184) m, u = +x, R = 1.5 m
-      1: main, r = (−50, −7, 4.1184) m, u = +x, R = 1.5 m
-      2: bow tunnel, r = (+45, 0, 4.1184) m, u = +y (to starboard), R = 1.0 m
-    All: P_max = 3.5 MW, p_0.7 = 0.5 rad, C_L = 1.0, C_D = 0.8 (default; chosen so that a
-    main thruster gives about 400 kN of bollard thrust at rated power, §12: 350–450 kN).
-    J_p = 5000 / 1000 kg·m², d_p = 300 / 70 N·m·s/rad (main / tunnel). Duct water mass
-    m_w = ρ A L_duct with L_duct = 1.5 m for the main nozzles (L/D = 0.5) and L_duct = B =
-    22 m for the tunnel, which runs across the box hull.
-
-    Bollard point at rated power (`bollard_point`, ρ = 1025 kg/m³):
-      main:   T ≈ 405 kN, ω_p ≈ 16.2 rad/s (155 rpm), u_a ≈ 5.3 m/s, Q_m ≈ 216 kN·m
-      tunnel: T ≈ 309 kN, ω_p ≈ 31.9 rad/s (305 rpm), u_a ≈ 6.9 m/s, Q_m ≈ 110 kN·m
-    The model is odd-symmetric in (ω_p, u_a), so reverse bollard thrust is the same in size
-    (symmetric tunnel blades; a simplification for the main propellers).
-    """
-    from .reference import DESIGN_DRAUGHT, HULL_BEAM, RHO_WATER
-
-    rho = RHO_WATER if rho is None else rho
-    z = DESIGN_DRAUGHT - 1.0
-    radius = np.array([MAIN_RADIUS, MAIN_RADIUS, TUNNEL_RADIUS])
-    duct_length = np.array([MAIN_DUCT_LENGTH, MAIN_DUCT_LENGTH, HULL_BEAM])
-    return ThrusterParams(
-        position=[[-50.0, 7.0, z], [-50.0, -7.0, z], [45.0, 0.0, z]],
-        direction=[[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
-        radius=radius,
-        pitch=PITCH,
-        lift_coefficient=LIFT_COEFFICIENT,
-        drag_coefficient=DRAG_COEFFICIENT,
-        shaft_inertia=[MAIN_SHAFT_INERTIA, MAIN_SHAFT_INERTIA, TUNNEL_SHAFT_INERTIA],
-        shaft_friction=[MAIN_SHAFT_FRICTION, MAIN_SHAFT_FRICTION, TUNNEL_SHAFT_FRICTION],
-        duct_mass=duct_fluid_mass(radius, duct_length, rho),
-        p_max=THRUSTER_POWER,
     )

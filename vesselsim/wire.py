@@ -56,6 +56,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from . import _validation as check
+from .constants import GRAVITY, RHO_WATER
 from .kinematics import safe_norm
 
 # Width of the smooth air–water transition of a node [m] (10 % to 90 % wet over ±0.27 m).
@@ -67,11 +68,54 @@ SLACK_WIDTH = 1e-3
 _L_MIN = 1e-12
 
 
-def _scalar(name: str, value) -> Float[Array, ""]:
-    arr = jnp.asarray(value, dtype=float)
-    check.check_shape(name, arr, ())
-    check.check_finite(name, arr)
-    return arr
+_SCALAR = check.shape()
+
+
+def _as_count(n):
+    # Only a whole number >= 1 becomes an int; anything else stays as given for the check
+    # to report (int() alone would turn 2.5 into 2 and 0.0 into 0).
+    try:
+        whole = not isinstance(n, bool) and int(n) == n and n >= 1
+    except (TypeError, ValueError):
+        return n
+    return int(n) if whole else n
+
+
+def _count(name, n, wire) -> None:
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {n!r}")
+
+
+def _payload(name, payload, wire) -> None:
+    if not isinstance(payload, PayloadParams):
+        raise ValueError(f"{name} must be a PayloadParams, got {type(payload).__name__}")
+
+
+def _payload_scalar(*rules):
+    # Shape and finiteness name the argument; the range names it as the payload's.
+    return (_SCALAR, "finite", check.sub("payload {}", *rules))
+
+
+_PAYLOAD_CHECKS = {
+    "mass": _payload_scalar("nonnegative"),
+    "volume": _payload_scalar("nonnegative"),
+    "drag_area": _payload_scalar("nonnegative"),
+    "drag_coefficient": _payload_scalar("nonnegative"),
+    "added_mass_coefficient": _payload_scalar("nonnegative"),
+}
+_WIRE_CHECKS = {
+    "n_elements": (_count,),
+    "payload": (_payload,),
+    "length": (_SCALAR, "finite", "positive"),
+    "diameter": (_SCALAR, "finite", "positive"),
+    "density": (_SCALAR, "finite", "positive"),
+    "youngs_modulus": (_SCALAR, "finite", "positive"),
+    "damping_ratio": (_SCALAR, "finite", "nonnegative"),
+    "drag_normal": (_SCALAR, "finite", "nonnegative"),
+    "drag_tangential": (_SCALAR, "finite", "nonnegative"),
+    "added_mass_coefficient": (_SCALAR, "finite", "nonnegative"),
+    "attached": (_SCALAR, "finite", (0.0, 1.0)),
+}
 
 
 class PayloadParams(eqx.Module):
@@ -82,23 +126,14 @@ class PayloadParams(eqx.Module):
     added_mass_coefficient: C_a,p [-], added mass ρ V_p C_a,p when submerged.
     """
 
-    mass: Float[Array, ""]
-    volume: Float[Array, ""]
-    drag_area: Float[Array, ""]
-    drag_coefficient: Float[Array, ""]
-    added_mass_coefficient: Float[Array, ""]
+    mass: Float[Array, ""] = eqx.field(converter=check.as_float)
+    volume: Float[Array, ""] = eqx.field(converter=check.as_float)
+    drag_area: Float[Array, ""] = eqx.field(converter=check.as_float)
+    drag_coefficient: Float[Array, ""] = eqx.field(converter=check.as_float)
+    added_mass_coefficient: Float[Array, ""] = eqx.field(converter=check.as_float)
 
-    def __init__(self, mass, volume, drag_area, drag_coefficient, added_mass_coefficient):
-        self.mass = _scalar("mass", mass)
-        self.volume = _scalar("volume", volume)
-        self.drag_area = _scalar("drag_area", drag_area)
-        self.drag_coefficient = _scalar("drag_coefficient", drag_coefficient)
-        self.added_mass_coefficient = _scalar("added_mass_coefficient", added_mass_coefficient)
-        check.check_nonnegative("payload mass", self.mass)
-        check.check_nonnegative("payload volume", self.volume)
-        check.check_nonnegative("payload drag_area", self.drag_area)
-        check.check_nonnegative("payload drag_coefficient", self.drag_coefficient)
-        check.check_nonnegative("payload added_mass_coefficient", self.added_mass_coefficient)
+    def __check_init__(self):
+        check.check_fields(self, _PAYLOAD_CHECKS)
 
 
 class WireParams(eqx.Module):
@@ -110,58 +145,26 @@ class WireParams(eqx.Module):
     drag_normal, drag_tangential: Morison C_dn, C_dt [-]. added_mass_coefficient: C_a [-].
     payload: `PayloadParams`. attached: in [0, 1], 1 = wire and payload loaded, 0 = no load.
     n_elements: N_e >= 1 (static: it fixes the state shape (N_e, 3)).
+    smooth: the slack law (static): False the exact tension-only law, True its smooth
+        variant (for gradients through a slack wire). Every function of this module uses
+        it unless its own `smooth` argument says otherwise.
     """
 
-    length: Float[Array, ""]
-    diameter: Float[Array, ""]
-    density: Float[Array, ""]
-    youngs_modulus: Float[Array, ""]
-    damping_ratio: Float[Array, ""]
-    drag_normal: Float[Array, ""]
-    drag_tangential: Float[Array, ""]
-    added_mass_coefficient: Float[Array, ""]
+    length: Float[Array, ""] = eqx.field(converter=check.as_float)
+    diameter: Float[Array, ""] = eqx.field(converter=check.as_float)
+    density: Float[Array, ""] = eqx.field(converter=check.as_float)
+    youngs_modulus: Float[Array, ""] = eqx.field(converter=check.as_float)
+    damping_ratio: Float[Array, ""] = eqx.field(converter=check.as_float)
+    drag_normal: Float[Array, ""] = eqx.field(converter=check.as_float)
+    drag_tangential: Float[Array, ""] = eqx.field(converter=check.as_float)
+    added_mass_coefficient: Float[Array, ""] = eqx.field(converter=check.as_float)
     payload: PayloadParams
-    attached: Float[Array, ""]
-    n_elements: int = eqx.field(static=True)
+    attached: Float[Array, ""] = eqx.field(converter=check.as_float, default=1.0)
+    n_elements: int = eqx.field(static=True, converter=_as_count, default=5)
+    smooth: bool = eqx.field(static=True, converter=bool, default=False)
 
-    def __init__(
-        self,
-        length,
-        diameter,
-        density,
-        youngs_modulus,
-        damping_ratio,
-        drag_normal,
-        drag_tangential,
-        added_mass_coefficient,
-        payload: PayloadParams,
-        attached=1.0,
-        n_elements: int = 5,
-    ):
-        if isinstance(n_elements, bool) or int(n_elements) != n_elements or n_elements < 1:
-            raise ValueError(f"n_elements must be an integer >= 1, got {n_elements!r}")
-        if not isinstance(payload, PayloadParams):
-            raise ValueError(f"payload must be a PayloadParams, got {type(payload).__name__}")
-        self.n_elements = int(n_elements)
-        self.length = _scalar("length", length)
-        self.diameter = _scalar("diameter", diameter)
-        self.density = _scalar("density", density)
-        self.youngs_modulus = _scalar("youngs_modulus", youngs_modulus)
-        self.damping_ratio = _scalar("damping_ratio", damping_ratio)
-        self.drag_normal = _scalar("drag_normal", drag_normal)
-        self.drag_tangential = _scalar("drag_tangential", drag_tangential)
-        self.added_mass_coefficient = _scalar("added_mass_coefficient", added_mass_coefficient)
-        self.payload = payload
-        self.attached = _scalar("attached", attached)
-        check.check_positive("length", self.length)
-        check.check_positive("diameter", self.diameter)
-        check.check_positive("density", self.density)
-        check.check_positive("youngs_modulus", self.youngs_modulus)
-        check.check_nonnegative("damping_ratio", self.damping_ratio)
-        check.check_nonnegative("drag_normal", self.drag_normal)
-        check.check_nonnegative("drag_tangential", self.drag_tangential)
-        check.check_nonnegative("added_mass_coefficient", self.added_mass_coefficient)
-        check.check_in_range("attached", self.attached, 0.0, 1.0)
+    def __check_init__(self):
+        check.check_fields(self, _WIRE_CHECKS)
 
     @property
     def area(self) -> Float[Array, ""]:
@@ -189,34 +192,6 @@ class WireParams(eqx.Module):
         return 2.0 * self.damping_ratio * jnp.sqrt(self.element_stiffness * self.element_mass)
 
 
-def reference_wire(n_elements: int = 5, attached=1.0) -> WireParams:
-    """The reference wire and payload of MODEL.md §12.
-
-    D_w 0.05 m, L_w 40 m, steel 7850 kg/m³, E 1e11 Pa, ζ 2; C_dn 1.2, C_dt 0.05, C_a 1.0;
-    payload 100 t of steel (V = 100e3 / 7850 = 12.74 m³), A_p 5.5 m², C_D 1.0, C_a 0.7.
-    """
-    payload = PayloadParams(
-        mass=100e3,
-        volume=100e3 / 7850.0,
-        drag_area=5.5,
-        drag_coefficient=1.0,
-        added_mass_coefficient=0.7,
-    )
-    return WireParams(
-        length=40.0,
-        diameter=0.05,
-        density=7850.0,
-        youngs_modulus=1e11,
-        damping_ratio=2.0,
-        drag_normal=1.2,
-        drag_tangential=0.05,
-        added_mass_coefficient=1.0,
-        payload=payload,
-        attached=attached,
-        n_elements=n_elements,
-    )
-
-
 def wet_fraction(z) -> Float[Array, "..."]:
     """Smooth submerged fraction of a node at depth z [m] (NED, z > 0 in water): 0 → 1."""
     return 0.5 * (1.0 + jnp.tanh(2.0 * z / SURFACE_WIDTH))
@@ -229,8 +204,9 @@ def _unit(d: Float[Array, "n 3"]) -> tuple[Float[Array, " n"], Float[Array, "n 3
     return length, jnp.where((length > _L_MIN)[:, None], d / safe[:, None], 0.0)
 
 
-def _elements(params: WireParams, pos, vel, top_pos, top_vel, smooth: bool):
+def _elements(params: WireParams, pos, vel, top_pos, top_vel, smooth: bool | None):
     """Element unit vectors (N_e, 3), elongations, elongation rates and tensions (N_e,)."""
+    smooth = params.smooth if smooth is None else smooth
     nodes = jnp.concatenate([top_pos[None, :], pos], axis=0)
     nvel = jnp.concatenate([top_vel[None, :], vel], axis=0)
     length, u = _unit(nodes[1:] - nodes[:-1])
@@ -253,7 +229,7 @@ def element_tensions(
     top_pos: Float[Array, "3"],
     top_vel: Float[Array, "3"],
     *,
-    smooth: bool = False,
+    smooth: bool | None = None,
 ) -> Float[Array, " n"]:
     """Tension T_i [N] of elements 1..N_e (element 1 at the crane tip), scaled by `attached`."""
     _, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, smooth)
@@ -267,7 +243,7 @@ def top_force(
     top_pos: Float[Array, "3"],
     top_vel: Float[Array, "3"],
     *,
-    smooth: bool = False,
+    smooth: bool | None = None,
 ) -> Float[Array, "3"]:
     """Force [N] of element 1 ON node 0 (the crane tip), inertial NED axes: +T_1 u_1.
 
@@ -277,7 +253,7 @@ def top_force(
     return params.attached * tension[0] * u[0]
 
 
-def _node_properties(params: WireParams, pos, rho):
+def node_properties(params: WireParams, pos, rho):
     """Lumped length ℓ (n,), dry mass (n,), displaced volume (n,), wet fraction (n,)."""
     n = params.n_elements
     half_end = jnp.ones(n).at[-1].set(0.5)
@@ -299,24 +275,24 @@ def wire_derivative(
     top_pos: Float[Array, "3"],
     top_vel: Float[Array, "3"],
     current: Float[Array, "3"],
-    rho=1025.0,
-    g=9.81,
+    rho=RHO_WATER,
+    g=GRAVITY,
     *,
-    smooth: bool = False,
+    smooth: bool | None = None,
     part: str = "all",
 ) -> tuple[Float[Array, "n 3"], Float[Array, "n 3"]]:
     """(ẋ, ẍ) of nodes 1..N_e, each (N_e, 3), inertial NED [m/s, m/s²] (§11, eq. 88–98).
 
     pos, vel: node positions [m] and velocities [m/s]; top_pos, top_vel: the crane tip
     (node 0). current: uniform current velocity [m/s], NED. rho: water density [kg/m³];
-    g: gravity [m/s²]. smooth (static): smooth slack law (for gradients).
+    g: gravity [m/s²]. smooth (static): the slack law (default: `params.smooth`).
     part (static): "all"; "stiff" = (v, elastic and damping forces / mass), the implicit
     part of an IMEX split; "nonstiff" = (0, gravity, buoyancy and drag / mass). The two
     parts sum to "all". The node inertia includes added mass when submerged.
     """
     if part not in ("all", "stiff", "nonstiff"):
         raise ValueError(f"part must be 'all', 'stiff' or 'nonstiff', got {part!r}")
-    _, _, _, _, mass = _node_properties(params, pos, rho)
+    _, _, _, _, mass = node_properties(params, pos, rho)
     force = jnp.zeros_like(pos)
     if part in ("all", "stiff"):
         force = force + _elastic_forces(params, pos, vel, top_pos, top_vel, smooth)
@@ -334,7 +310,7 @@ def _elastic_forces(params, pos, vel, top_pos, top_vel, smooth):
 
 
 def _external_forces(params, pos, vel, top_pos, current, rho, g):
-    ell, dry_mass, volume, wet, _ = _node_properties(params, pos, rho)
+    ell, dry_mass, volume, wet, _ = node_properties(params, pos, rho)
     nodes = jnp.concatenate([top_pos[None, :], pos], axis=0)
     # Local wire direction: central difference inside, the last element at the end node.
     tangent = jnp.concatenate([nodes[2:] - nodes[:-2], nodes[-1:] - nodes[-2:-1]], axis=0)
@@ -360,7 +336,7 @@ def wire_energy(
     pos: Float[Array, "n 3"],
     vel: Float[Array, "n 3"],
     top_pos: Float[Array, "3"],
-    g=9.81,
+    g=GRAVITY,
 ) -> Float[Array, ""]:
     """Kinetic + elastic + gravitational energy [J] of nodes 1..N_e, valid in air.
 
@@ -368,7 +344,7 @@ def wire_energy(
     law). Scaled by `attached` like the forces. Buoyancy and added mass are left out, so this
     is the conserved quantity of `wire_derivative` only while every node is in air.
     """
-    _, dry_mass, _, _, _ = _node_properties(params, pos, 0.0)
+    _, dry_mass, _, _, _ = node_properties(params, pos, 0.0)
     _, delta, _, _ = _elements(params, pos, vel, top_pos, jnp.zeros(3), False)
     kinetic = 0.5 * jnp.sum(dry_mass * jnp.sum(vel * vel, axis=-1))
     elastic = 0.5 * params.element_stiffness * jnp.sum(jnp.maximum(delta, 0.0) ** 2)
@@ -392,8 +368,8 @@ def dissipation_rate(
 def hanging_initial_state(
     params: WireParams,
     top_pos: Float[Array, "3"],
-    rho=1025.0,
-    g=9.81,
+    rho=RHO_WATER,
+    g=GRAVITY,
     *,
     iterations: int = 4,
 ) -> tuple[Float[Array, "n 3"], Float[Array, "n 3"]]:
@@ -414,7 +390,7 @@ def hanging_initial_state(
     steps = jnp.arange(1, n + 1, dtype=float) * params.element_length
     pos = top_pos[None, :] + steps[:, None] * down[None, :]
     for _ in range(iterations):
-        _, dry_mass, volume, wet, _ = _node_properties(params, pos, rho)
+        _, dry_mass, volume, wet, _ = node_properties(params, pos, rho)
         net = g * (dry_mass - wet * rho * volume)
         tension = params.attached * jnp.cumsum(net[::-1])[::-1]
         lengths = params.element_length + tension / params.element_stiffness
@@ -459,3 +435,92 @@ def check_wire_state(
             f"wire elements {(bad + 1).tolist()} are longer than {max_stretch} × element "
             f"length = {limit:.4g} m: lengths {lengths.tolist()}"
         )
+
+
+# --- The wire on the crane-tip port ---------------------------------------------------
+
+
+class WireState(eqx.Module):
+    """Wire nodes 1..N_e: positions `pos` [m] and velocities `vel` [m/s], (N_e, 3), NED."""
+
+    pos: Float[Array, "e 3"]
+    vel: Float[Array, "e 3"]
+
+
+def tip_wire_derivative(
+    params: WireParams,
+    state: WireState,
+    tip_pos: Float[Array, "3"],
+    tip_vel: Float[Array, "3"],
+    current: Float[Array, "3"],
+    rho,
+    g,
+    *,
+    part: str = "all",
+) -> tuple[WireState, Float[Array, "3"]]:
+    """The wire hanging from the crane-tip port: (d(state)/dt, F).
+
+    tip_pos, tip_vel: the tip port's NED position [m] and velocity [m/s] (node 0).
+    F (3,) is the force of element 1 on the tip [N], NED: the wire's port force (zero for
+    part "nonstiff", whose forces act on the nodes alone). part as in `wire_derivative`.
+    """
+    d_pos, d_vel = wire_derivative(
+        params, state.pos, state.vel, tip_pos, tip_vel, current, rho, g, part=part
+    )
+    if part == "nonstiff":
+        return WireState(d_pos, d_vel), jnp.zeros(3)
+    return WireState(d_pos, d_vel), top_force(params, state.pos, state.vel, tip_pos, tip_vel)
+
+
+def tip_loads(
+    params: WireParams, state: WireState, tip_pos: Float[Array, "3"], tip_vel: Float[Array, "3"]
+) -> tuple[Float[Array, "3"], Float[Array, " e"]]:
+    """(F, T): the force of element 1 on the tip [N] (3,), NED, and every element's tension
+    T_1..T_N_e [N] (N_e,), from one pass over the elements (`top_force`,
+    `element_tensions`). tip_pos, tip_vel: the tip port (node 0), NED [m, m/s]."""
+    u, _, _, tension = _elements(params, state.pos, state.vel, tip_pos, tip_vel, None)
+    tension = params.attached * tension
+    return tension[0] * u[0], tension
+
+
+def wire_initial_state(
+    params: WireParams, tip_pos: Float[Array, "3"], rho, g, state: WireState | None = None
+) -> WireState:
+    """Hanging at rest below the tip at NED `tip_pos` [m], or the given `state` after
+    checking that it belongs to this tip (ValueError otherwise)."""
+    if state is None:
+        return WireState(*hanging_initial_state(params, tip_pos, rho, g))
+    check_wire_state(params, state.pos, state.vel, tip_pos)
+    return WireState(jnp.asarray(state.pos, dtype=float), jnp.asarray(state.vel, dtype=float))
+
+
+def static_tip_force(params: WireParams, tip_pos: Float[Array, "3"], rho, g) -> Array:
+    """Force [N] (NED, (3,)) of the wire hanging at rest from a tip at `tip_pos` [m]."""
+    pos, vel = hanging_initial_state(params, tip_pos, rho, g)
+    return top_force(params, pos, vel, tip_pos, jnp.zeros(3))
+
+
+def is_loaded(params: WireParams | None) -> bool:
+    """True for a concrete wire with `attached` > 0 (used for reporting only)."""
+    return params is not None and check.is_concrete(params.attached) and float(params.attached) > 0
+
+
+def static_tip_load(params: WireParams, tip_pos: Float[Array, "3"], rho, g) -> Array:
+    """The quasi-static load [kg] of the wire and payload on a tip at `tip_pos`: the
+    vertical static tip force over g (payload and wire weight minus buoyancy)."""
+    return static_tip_force(params, tip_pos, rho, g)[2] / g
+
+
+def with_static_tip_load(
+    params: WireParams, tip_pos: Float[Array, "3"], load, rho, g, iterations: int = 2
+) -> WireParams:
+    """`params` with the payload's dry mass set so that `static_tip_load` equals `load` [kg]
+    at the payload's volume: the map from a quasi-static load (identification's point
+    mass at the tip) back to `PayloadParams`. The load grows one-for-one with the payload
+    mass (the end node is fully submerged; only the stretch moves the wet fractions, by
+    millimetres), so `iterations` corrections converge to rounding. Traceable in `load`."""
+    load = jnp.asarray(load, dtype=float)
+    for _ in range(iterations):
+        error = load - static_tip_load(params, tip_pos, rho, g)
+        params = eqx.tree_at(lambda w: w.payload.mass, params, params.payload.mass + error)
+    return params

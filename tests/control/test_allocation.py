@@ -12,7 +12,8 @@ from vesselsim.control.allocation import (
     allocate_saturated,
     allocation_matrix,
 )
-from vesselsim.thrusters import ThrusterParams, reference_thrusters, thrust_to_body_wrench
+from vesselsim.reference import reference_thrusters
+from vesselsim.thrusters import ThrusterParams, thrust_to_body_wrench
 
 Z = 4.1184
 YAW_SCALE = np.array([1.0, 1.0, 1.0 / 50.0])  # compare N·m with N through a 50 m arm

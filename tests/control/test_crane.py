@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from jax.scipy.linalg import expm
 
+from vesselsim.constants import GRAVITY
 from vesselsim.control.crane import (
     CraneControlParams,
     check_crane_reference,
@@ -30,7 +31,6 @@ from vesselsim.control.reference_filter import (
 from vesselsim.multibody import Link, Multibody, kinetic_energy, mass_matrix, point_position
 from vesselsim.reference import (
     CRANE_BASE,
-    GRAVITY,
     reference_crane_angles,
     reference_crane_links,
     reference_multibody,

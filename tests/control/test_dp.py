@@ -7,12 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vesselsim.control.dp import (
-    DPParams,
-    default_dp_gains,
-    dp_derivative,
-    reference_mass_damping3,
-)
+from vesselsim.control.dp import DPParams, default_dp_gains, dp_derivative
+from vesselsim.reference import reference_mass_damping3
 
 # 3-DOF low-frequency vessel model of the tests (surge, sway, yaw), MODEL.md §12 numbers
 # restated here: M = m(1 + 0.05, 1 + 0.2) and I_zz (1 + 0.2), I_zz = m (0.25 L)²; D = M/100 s.

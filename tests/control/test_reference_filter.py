@@ -10,16 +10,15 @@ import pytest
 from vesselsim.control.reference_filter import (
     ReferenceFilterParams,
     StepSchedule,
-    case_study_initial,
-    case_study_schedule,
     crane_reference_filter,
     reference_filter_derivative,
     reference_initial_state,
-    saturate,
     schedule_value,
     vessel_reference_filter,
     wrap_angle,
 )
+from vesselsim.control.saturation import saturate
+from vesselsim.reference import case_study_initial, case_study_schedule
 
 N_SAVE = 301  # one save-grid shape for all tests: one compile per static layout
 

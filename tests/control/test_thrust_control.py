@@ -7,14 +7,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from vesselsim.control.saturation import saturate_rational as saturate
 from vesselsim.control.thrust_control import (
     ThrustControlGains,
     default_thrust_gains,
-    saturate,
     thrust_controller_derivative,
     torque_limit,
 )
-from vesselsim.thrusters import reference_thrusters, thruster_forces, thruster_state_derivative
+from vesselsim.reference import reference_thrusters
+from vesselsim.thrusters import thruster_forces, thruster_state_derivative
 
 from ..test_thrusters import independent_bollard, one
 

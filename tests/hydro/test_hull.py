@@ -7,7 +7,7 @@ import pytest
 
 import vesselsim as vs
 from vesselsim.hydro.restoring import buoyancy_force
-from vesselsim.system import reference_model
+from vesselsim.reference import reference_model
 
 RHO, G = 1025.0, 9.81
 

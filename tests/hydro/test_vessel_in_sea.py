@@ -9,8 +9,9 @@ import pytest
 import vesselsim as vs
 import vesselsim.system
 from vesselsim.hydro.model import Environment
-from vesselsim.reference import reference_sea_state
-from vesselsim.system import reference_model, simulate_free_floating, static_equilibrium
+from vesselsim.reference import reference_model, reference_sea_state
+from vesselsim.simulate import simulate_free_floating
+from vesselsim.system import static_equilibrium
 
 RHO, G = 1025.0, 9.81
 L, B, H = 107.0, 22.0, 10.0

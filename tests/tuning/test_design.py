@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from tuning.design import from_params, to_params
-from vesselsim.gains import FIELDS, apply_design, check_design, default_design
+from vesselsim.control.design import DESIGN_FIELDS, apply_design, check_design, default_design
+from vesselsim.reference import default_dp_controller
 
 TP = 8.0
 
@@ -13,7 +14,7 @@ TP = 8.0
 def test_round_trip():
     design = default_design()
     back = from_params(to_params(design, TP), TP)
-    for name in FIELDS:
+    for name in DESIGN_FIELDS:
         np.testing.assert_allclose(getattr(back, name), getattr(design, name), rtol=1e-12)
 
 
@@ -29,7 +30,7 @@ def test_every_theta_gives_a_stable_pid_on_each_axis():
         }
         design = from_params(theta, TP)
         check_design(design, TP)  # raises if a limit is broken
-        ctrl = apply_design(design)
+        ctrl = apply_design(design, default_dp_controller())
         mass, damping = np.asarray(ctrl.observer.mass), np.asarray(ctrl.observer.damping)
         for i in range(3):
             poly = [mass[i], damping[i] + ctrl.dp.kd[i], ctrl.dp.kp[i], ctrl.dp.ki[i]]

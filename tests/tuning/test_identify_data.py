@@ -79,3 +79,19 @@ def _heading_in_radians_wrapped(d):
 def test_bad_sampling_and_values_are_refused(change, message):
     with pytest.raises(ValueError, match=message):
         check_measurements(change(_data()))
+
+
+def test_an_identified_tip_load_maps_back_onto_the_payload():
+    """The quasi-static load of the reference wire and payload maps back to the 100 t
+    payload, and a load 40 t lighter to a payload 40 t lighter at the same volume (the
+    tip load grows one-for-one with the dry mass of a submerged payload)."""
+    import vesselsim as vs
+    from tuning.identify import identified_payload, truth_parameters
+
+    truth = truth_parameters()
+    payload = identified_payload(truth)
+    np.testing.assert_allclose(float(payload.mass), 100e3, rtol=1e-9)
+    lighter = identified_payload({"payload": truth["payload"] - 40e3})
+    np.testing.assert_allclose(float(lighter.mass), 60e3, rtol=1e-6)
+    np.testing.assert_allclose(float(lighter.volume), 100e3 / vs.STEEL_DENSITY, rtol=1e-12)
+    assert isinstance(lighter, vs.PayloadParams)

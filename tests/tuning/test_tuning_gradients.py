@@ -13,7 +13,7 @@ import pytest
 from tuning.cost import CostWeights, batch_cost, member_cost
 from tuning.design import from_params, to_params
 from tuning.scenarios import make_batch
-from vesselsim.gains import default_design
+from vesselsim.control.design import default_design
 
 pytestmark = pytest.mark.slow
 TP = 8.0
@@ -79,8 +79,10 @@ def test_vmap_of_grad_equals_a_loop_over_the_batch():
             worst = max(worst, float(jnp.max(jnp.abs(c[b] - a) / floor)))
     print(f"vmap of grad against the loop: worst relative difference {worst:.2e}")
     # Batched and single kernels round differently (other fusion and reduction order);
-    # 3000 steps of the loop amplify that to 5e-8 at worst (measured), far below any use.
-    assert worst <= 1e-7
+    # 3000 steps of the loop amplify that to 5e-8 at worst (measured with f_p by reverse
+    # mode through a second build of B), 1.1e-7 with the port step's one linearised walk
+    # of the chain (measured), far below any use.
+    assert worst <= 2e-7
 
 
 def test_crane_cost_grad_matches_central_differences():
@@ -88,7 +90,7 @@ def test_crane_cost_grad_matches_central_differences():
     horizon cut to 20 s (the move itself): jax.grad w.r.t. all 12 θ against central
     differences."""
     from tuning import tune_crane
-    from vesselsim.crane_gains import default_crane_design
+    from vesselsim.control.design import default_crane_design
 
     batch = tune_crane.make_crane_batch((0,), 20.0)
     theta0 = tune_crane.to_params(default_crane_design())

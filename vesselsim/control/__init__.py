@@ -1,11 +1,12 @@
-"""Control (MODEL.md §10): reference models, DP PID, allocation, thrust control, observer.
+"""Control (MODEL.md §10): reference models, DP PID, allocation, thrust control, observer,
+crane drives (`crane`) and the gains as design numbers with their file (`design`).
 
 Each controller is a pure function of its gains (an `eqx.Module` of array leaves), its own
 explicit state and its inputs, returning its output and the state derivative.
 """
 
 from .allocation import ThrustAllocation, allocate, allocate_saturated, allocation_matrix
-from .dp import DPParams, default_dp_gains, dp_derivative, dp_errors, reference_mass_damping3
+from .dp import DPParams, default_dp_gains, dp_derivative, dp_errors
 from .observer import (
     ObserverOutput,
     ObserverParams,
@@ -20,16 +21,14 @@ from .reference_filter import (
     ReferenceOutput,
     ReferenceState,
     StepSchedule,
-    case_study_initial,
-    case_study_schedule,
     crane_reference_filter,
     reference_filter_derivative,
     reference_initial_state,
-    saturate,
     schedule_value,
     vessel_reference_filter,
     wrap_angle,
 )
+from .saturation import saturate
 from .thrust_control import (
     ThrustControlGains,
     default_thrust_gains,
@@ -47,8 +46,6 @@ __all__ = [
     "ReferenceOutput",
     "ReferenceState",
     "StepSchedule",
-    "case_study_initial",
-    "case_study_schedule",
     "crane_reference_filter",
     "default_dp_gains",
     "default_observer_gains",
@@ -59,7 +56,6 @@ __all__ = [
     "observer_initial_state",
     "reference_filter_derivative",
     "reference_initial_state",
-    "reference_mass_damping3",
     "saturate",
     "schedule_value",
     "vessel_reference_filter",

@@ -19,8 +19,9 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .. import _validation as check
+from ..constants import RHO_WATER
 from ..thrusters import ThrusterParams, bollard_point
-from .thrust_control import saturate
+from .saturation import saturate_rational
 
 REWEIGHT_ORDER = 8  # smooth variant: w grows like (T/T_max)⁸
 CLIP_ORDER = 16  # smooth variant: soft clip within 0.2 % of the identity below 0.8 T_max
@@ -59,6 +60,23 @@ def _rank_problem(matrix: np.ndarray) -> str | None:
     )
 
 
+def _full_rank(name, matrix, alloc) -> None:
+    if check.is_concrete(matrix):
+        problem = _rank_problem(np.asarray(matrix))
+        if problem is not None:
+            raise ValueError(
+                f"thrust allocation is impossible: H has rank "
+                f"{_rank(np.asarray(matrix))} < 3 because {problem}"
+            )
+
+
+_CHECKS = {
+    "matrix": (check.shape(3, "m"), "finite", _full_rank),
+    "weights": (check.shape("m"), "positive"),
+    "t_max": (check.shape("m"), "positive"),
+}
+
+
 class ThrustAllocation(eqx.Module):
     """H (3, m), weights w (m,) > 0 [1/N² up to scale] and thrust limits T_max (m,) > 0 [N].
 
@@ -66,36 +84,24 @@ class ThrustAllocation(eqx.Module):
     and a ValueError says why.
     """
 
-    matrix: Float[Array, "3 m"]
-    weights: Float[Array, " m"]
-    t_max: Float[Array, " m"]
+    matrix: Float[Array, "3 m"] = eqx.field(converter=check.as_float)
+    weights: Float[Array, " m"] = eqx.field(converter=check.as_float, default=None)
+    t_max: Float[Array, " m"] = eqx.field(converter=check.as_float, default=None)
 
-    def __init__(self, matrix, weights=None, t_max=None):
-        matrix = jnp.asarray(matrix, dtype=float)
-        if matrix.ndim != 2 or matrix.shape[0] != 3:
-            raise ValueError(f"matrix must have shape (3, m), got {matrix.shape}")
-        m = matrix.shape[1]
-        self.matrix = matrix
-        self.weights = jnp.ones(m) if weights is None else jnp.asarray(weights, dtype=float)
-        self.t_max = jnp.full(m, jnp.inf) if t_max is None else jnp.asarray(t_max, dtype=float)
-        if self.t_max.ndim == 0:
-            self.t_max = jnp.full(m, self.t_max)
-        check.check_shape("weights", self.weights, (m,))
-        check.check_positive("weights", self.weights)
-        check.check_shape("t_max", self.t_max, (m,))
-        check.check_positive("t_max", self.t_max)
-        check.check_finite("matrix", matrix)
-        if check.is_concrete(matrix):
-            problem = _rank_problem(np.asarray(matrix))
-            if problem is not None:
-                raise ValueError(
-                    f"thrust allocation is impossible: H has rank "
-                    f"{_rank(np.asarray(matrix))} < 3 because {problem}"
-                )
+    def __post_init__(self):
+        m = np.shape(self.matrix)[1:2]  # (m,) for a well-formed matrix
+        if self.weights is None:
+            self.weights = jnp.ones(m)
+        # No limit by default; a scalar limit applies to every thruster.
+        if self.t_max is None or np.ndim(self.t_max) == 0:
+            self.t_max = jnp.full(m, jnp.inf if self.t_max is None else self.t_max)
+
+    def __check_init__(self):
+        check.check_fields(self, _CHECKS)
 
     @classmethod
     def from_thrusters(
-        cls, thrusters: ThrusterParams, weights=None, t_max=None, rho=1025.0
+        cls, thrusters: ThrusterParams, weights=None, t_max=None, rho=RHO_WATER
     ) -> ThrustAllocation:
         """Allocation for a layout; T_max defaults to each thruster's rated bollard thrust."""
         if t_max is None:
@@ -151,7 +157,7 @@ def allocate_saturated(
             weights = weights * (1.0 + (thrust / t_max) ** REWEIGHT_ORDER)
             weights = weights / jnp.sum(weights)  # T depends on ratios only: no overflow
             thrust = _weighted_solve(matrix, 1.0 / weights, tau_c)
-        return saturate(thrust, t_max, smooth=True, order=CLIP_ORDER)
+        return saturate_rational(thrust, t_max, smooth=True, order=CLIP_ORDER)
 
     m = matrix.shape[1]
     free = jnp.ones(m, dtype=bool)

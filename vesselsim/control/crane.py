@@ -34,15 +34,29 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _validation as check
+from ..constants import GRAVITY
 from ..multibody import Multibody, gravity_quasi_force, mass_matrix, momentum_rate
-from ..reference import GRAVITY
-from .reference_filter import DEFAULT_SHARPNESS, ReferenceOutput, saturate
+from ..ports import Kinematics
+from .reference_filter import (
+    ReferenceFilterParams,
+    ReferenceOutput,
+    ReferenceState,
+    crane_reference_filter,
+    reference_filter_derivative,
+    reference_initial_state,
+)
+from .saturation import DEFAULT_SHARPNESS, saturate
 
 #: Default design: closed-loop natural frequency [rad/s], relative damping [-] and the
 #: integral ratio K_I = K_p ω_n · ratio (the integral zero a decade below ω_n).
 DEFAULT_CRANE_OMEGA_N = 1.0
 DEFAULT_CRANE_ZETA = 1.0
 DEFAULT_CRANE_INTEGRAL_RATIO = 0.1
+#: Closed-loop natural frequency [rad/s] of the crane drives on the moving vessel: the
+#: controller's model holds the vessel fixed, so the vessel's motion is a disturbance it
+#: rejects as ~1/ω_n². At 1 rad/s the reference sea moved the jib by ±2°; 3 rad/s keeps
+#: the joints within a few tenths of a degree and stays far from the solver's step scale.
+IN_LOOP_CRANE_OMEGA_N = 3.0
 
 
 def _vessel_fixed(mb: Multibody, x_c: Float[Array, " k"]) -> Float[Array, " n"]:
@@ -99,6 +113,27 @@ def crane_acceleration(mb: Multibody, q_c, omega_c, tau_c, g=GRAVITY) -> Float[A
     return jnp.linalg.solve(b_c, tau_c - c_omega - g_c)
 
 
+def _ordered_limits(name, upper, params) -> None:
+    if check.is_concrete((params.lower, upper)):
+        lo, hi = np.asarray(params.lower), np.asarray(upper)
+        if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or not np.all(lo <= hi):
+            raise ValueError(
+                f"joint limits must satisfy lower <= upper, got lower {lo.tolist()}, "
+                f"upper {hi.tolist()}"
+            )
+
+
+_PER_JOINT = check.shape("k")
+_GAIN_CHECKS = {
+    "kp": (_PER_JOINT, "finite", "nonnegative"),
+    "kd": (_PER_JOINT, "finite", "nonnegative"),
+    "ki": (_PER_JOINT, "finite", "nonnegative"),
+    "tau_max": ("positive",),
+    "sharpness": (check.shape(), "positive"),
+    "upper": (_ordered_limits,),
+}
+
+
 class CraneControlParams(eqx.Module):
     """Crane computed-torque + PI gains and limits (MODEL.md eq. 110); array leaves.
 
@@ -115,58 +150,27 @@ class CraneControlParams(eqx.Module):
     (For prismatic joints read m for rad and N for N·m.)
     """
 
-    kp: Float[Array, " k"]
-    kd: Float[Array, " k"]
-    ki: Float[Array, " k"]
-    tau_max: Float[Array, " k"]
-    lower: Float[Array, " k"]
-    upper: Float[Array, " k"]
-    sharpness: Float[Array, ""]
-    smooth: bool = eqx.field(static=True)
+    kp: Float[Array, " k"] = eqx.field(converter=check.as_float)
+    kd: Float[Array, " k"] = eqx.field(converter=check.as_float)
+    ki: Float[Array, " k"] = eqx.field(converter=check.as_float)
+    tau_max: Float[Array, " k"] = eqx.field(converter=check.as_float, default=None)
+    lower: Float[Array, " k"] = eqx.field(converter=check.as_float, default=None)
+    upper: Float[Array, " k"] = eqx.field(converter=check.as_float, default=None)
+    sharpness: Float[Array, ""] = eqx.field(converter=check.as_float, default=DEFAULT_SHARPNESS)
+    smooth: bool = eqx.field(static=True, converter=bool, default=False)
 
-    def __init__(
-        self,
-        kp,
-        kd,
-        ki,
-        tau_max=None,
-        lower=None,
-        upper=None,
-        sharpness=DEFAULT_SHARPNESS,
-        smooth: bool = False,
-    ):
-        self.kp = jnp.asarray(kp, dtype=float)
-        if self.kp.ndim != 1:
-            raise ValueError(f"kp must have shape (k,), got {self.kp.shape}")
-        shape = self.kp.shape
-
-        def vector(value, fill):
-            if value is None:
-                return jnp.full(shape, fill)
-            return jnp.broadcast_to(jnp.asarray(value, dtype=float), shape)
-
-        self.kd = jnp.asarray(kd, dtype=float)
-        self.ki = jnp.asarray(ki, dtype=float)
-        self.tau_max = vector(tau_max, jnp.inf)
-        self.lower = vector(lower, -jnp.inf)
-        self.upper = vector(upper, jnp.inf)
-        self.sharpness = jnp.asarray(sharpness, dtype=float)
-        self.smooth = bool(smooth)
-        for name in ("kp", "kd", "ki"):
+    def __post_init__(self):
+        # None is no limit, a scalar the same limit on every joint.
+        k = np.shape(self.kp)
+        for name, fill in (("tau_max", jnp.inf), ("lower", -jnp.inf), ("upper", jnp.inf)):
             value = getattr(self, name)
-            check.check_shape(name, value, shape)
-            check.check_finite(name, value)
-            check.check_nonnegative(name, value)
-        check.check_positive("tau_max", self.tau_max)
-        check.check_shape("sharpness", self.sharpness, ())
-        check.check_positive("sharpness", self.sharpness)
-        if check.is_concrete((self.lower, self.upper)):
-            lo, hi = np.asarray(self.lower), np.asarray(self.upper)
-            if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or not np.all(lo <= hi):
-                raise ValueError(
-                    f"joint limits must satisfy lower <= upper, got lower {lo.tolist()}, "
-                    f"upper {hi.tolist()}"
-                )
+            if value is None:
+                setattr(self, name, jnp.full(k, fill))
+            elif len(k) == 1:  # any other kp is reported by __check_init__
+                setattr(self, name, jnp.broadcast_to(check.as_float(value), k))
+
+    def __check_init__(self):
+        check.check_fields(self, _GAIN_CHECKS)
 
 
 def check_crane_reference(params: CraneControlParams, q_ref, name: str = "q_ref") -> None:
@@ -296,3 +300,103 @@ def crane_control_torque(
 def crane_errors(q_c: ArrayLike, omega_c: ArrayLike, ref: ReferenceOutput) -> tuple[Array, Array]:
     """(e₁, e₂) = (q_c − q_cd, ω_c − q̇_cd), each (k,) [rad, rad/s] (MODEL.md eq. 110)."""
     return jnp.asarray(q_c) - ref.x, jnp.asarray(omega_c) - ref.dx
+
+
+def crane_dynamics_from_kinematics(
+    mb: Multibody, kin: Kinematics, g=GRAVITY
+) -> tuple[Float[Array, "k k"], Float[Array, " k"], Float[Array, " k"]]:
+    """`crane_dynamics` at the plant's own joint angles and rates, from the port step.
+
+    In vessel body axes B(q) depends on the joint coordinates alone, so the vessel-fixed
+    model of eq. 100–109 shares the plant's link frames, CG Jacobians and B: B_c is B's
+    joint block, C_c ω_c = (Ḃ ω̃ − f_p(ω̃))[joints] with ω̃ = [0₆, ω_c] from B's tangent map
+    (at the upright pose β = I and f_p's joint rows are ½ ∂(ω̃ᵀ B ω̃)/∂q_c), and g_c the
+    joint rows of the weights' quasi-force on an upright vessel. No second walk of the chain.
+    """
+    omega_v = jnp.concatenate([jnp.zeros(6), kin.omega[6:]])
+    b_dot_omega = kin.inertia_tangent(omega_v) @ omega_v
+    (half_grad,) = jax.linear_transpose(kin.inertia_tangent, kin.q)(
+        0.5 * jnp.outer(omega_v, omega_v)
+    )
+    coriolis = (b_dot_omega - half_grad)[6:]
+    masses = jnp.stack([mb.body(i).mass for i in range(mb.n_joints + 1)])
+    down = jnp.array([0.0, 0.0, 1.0])  # upright: body z is down
+    weights = masses[:, None] * g * down[None, :]
+    gravity = -jnp.einsum("bin,bi->n", kin.cg[:, 0:3, :], weights)[6:]
+    return kin.inertia[6:, 6:], coriolis, gravity
+
+
+def _within_limits(name, setpoint, crane) -> None:
+    check_crane_reference(crane.gains, setpoint, name)
+
+
+_CONTROLLER_CHECKS = {
+    "setpoint": (_PER_JOINT, "finite", _within_limits),
+    "reference": (check.sub("{}.v_max", _PER_JOINT, part=lambda ref: ref.v_max),),
+    "load_feedforward": (check.shape(), (0.0, 1.0)),
+}
+
+
+class CraneController(eqx.Module):
+    """The crane's reference model, set-point and computed-torque + PI gains (eq. 99, 110).
+
+    reference: the per-joint rate-limited reference filter (k joints).
+    setpoint: (k,) joint set-points q_r [rad] (held constant over a run).
+    gains: `CraneControlParams` (K_p, K_d, K_I, drive limits, joint limits).
+    load_feedforward: () in [0, 1], the share of the measured tip load fed forward.
+    """
+
+    reference: ReferenceFilterParams
+    setpoint: Float[Array, " k"] = eqx.field(converter=check.as_float)
+    gains: CraneControlParams
+    load_feedforward: Float[Array, ""] = eqx.field(converter=check.as_float, default=1.0)
+
+    def __check_init__(self):
+        check.check_fields(self, _CONTROLLER_CHECKS, k=self.gains.kp.shape[0])
+
+
+def default_crane_controller(
+    mb: Multibody,
+    setpoint,
+    *,
+    smooth: bool = False,
+    load_feedforward=1.0,
+    omega_n=IN_LOOP_CRANE_OMEGA_N,
+    **gain_options,
+) -> CraneController:
+    """Pole-placement gains at `setpoint` (k,) [rad] and the default crane reference
+    filter. `gain_options` go to `default_crane_gains` (zeta, integral_ratio, tau_max,
+    lower, upper)."""
+    gains = default_crane_gains(mb, setpoint, omega_n, smooth=smooth, **gain_options)
+    return CraneController(crane_reference_filter(smooth=smooth), setpoint, gains, load_feedforward)
+
+
+class CraneState(eqx.Module):
+    """Crane controller state: reference model (q_cd, q̇_cd) (k,) each, and ∫ e₁ dt (k,)."""
+
+    reference: ReferenceState
+    integral: Float[Array, " k"]
+
+
+def crane_initial_state(q_c: Float[Array, " k"]) -> CraneState:
+    """At rest on the joint angles `q_c` (k,) [rad]: the reference starts there."""
+    q_c = jnp.asarray(q_c, dtype=float)
+    return CraneState(reference_initial_state(q_c), jnp.zeros_like(q_c))
+
+
+def crane_drive(
+    crane: CraneController, mb: Multibody, kin: Kinematics, state: CraneState, g=GRAVITY
+) -> tuple[Float[Array, " k"], CraneState, ReferenceOutput]:
+    """Drive torques τ_c (k,) [N·m] on the joint port, d(state)/dt and the reference.
+
+    The torque is eq. 110 on the measured joint angles and rates, with the controller's
+    model from the port step (`crane_dynamics_from_kinematics`). The load feed-forward is
+    the wire port's (`ports.tip_quasi_force`).
+    """
+    q_c, omega_c = kin.q[6:], kin.omega[6:]
+    ref, d_reference = reference_filter_derivative(crane.reference, state.reference, crane.setpoint)
+    dynamics = crane_dynamics_from_kinematics(mb, kin, g)
+    tau_c, d_integral = crane_control_torque(
+        crane.gains, dynamics, q_c, omega_c, state.integral, ref
+    )
+    return tau_c, CraneState(d_reference, d_integral), ref

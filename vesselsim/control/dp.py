@@ -34,7 +34,8 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import _validation as check
 from ..kinematics import rot_z
-from .reference_filter import DEFAULT_SHARPNESS, saturate, wrap_angle
+from .reference_filter import wrap_angle
+from .saturation import DEFAULT_SHARPNESS, saturate
 
 #: Default closed-loop design (surge/north, sway/east, yaw): natural frequencies [rad/s]
 #: and relative damping. Periods ≈ 105 s (N, E) and ≈ 79 s (ψ): just faster than the
@@ -44,6 +45,17 @@ DEFAULT_OMEGA_N = (0.06, 0.06, 0.08)
 DEFAULT_ZETA = 0.9
 #: K_I = K_p ω_n · ratio: the integral zero sits a decade below ω_n.
 DEFAULT_INTEGRAL_RATIO = 0.1
+
+
+_DOF = check.shape(3)
+_CHECKS = {
+    "kp": (_DOF, "nonnegative", "finite"),
+    "kd": (_DOF, "nonnegative", "finite"),
+    "ki": (_DOF, "nonnegative", "finite"),
+    "tau_max": (_DOF, "positive"),
+    "k_aw": (_DOF, "positive", "finite"),
+    "sharpness": (check.shape(), "positive"),
+}
 
 
 class DPParams(eqx.Module):
@@ -64,47 +76,23 @@ class DPParams(eqx.Module):
         anti_windup: static; False switches the back-calculation off (plain integrator).
     """
 
-    kp: Float[Array, "3"]
-    kd: Float[Array, "3"]
-    ki: Float[Array, "3"]
-    tau_max: Float[Array, "3"]
-    k_aw: Float[Array, "3"]
-    sharpness: Float[Array, ""]
-    smooth: bool = eqx.field(static=True)
-    anti_windup: bool = eqx.field(static=True)
+    kp: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    kd: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    ki: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    tau_max: Float[Array, "3"] = eqx.field(converter=check.as_float, default=(np.inf,) * 3)
+    k_aw: Float[Array, "3"] = eqx.field(converter=check.as_float, default=None)
+    sharpness: Float[Array, ""] = eqx.field(converter=check.as_float, default=DEFAULT_SHARPNESS)
+    smooth: bool = eqx.field(static=True, converter=bool, default=False)
+    anti_windup: bool = eqx.field(static=True, converter=bool, default=True)
 
-    def __init__(
-        self,
-        kp,
-        kd,
-        ki,
-        tau_max=(np.inf, np.inf, np.inf),
-        k_aw=None,
-        sharpness=DEFAULT_SHARPNESS,
-        smooth: bool = False,
-        anti_windup: bool = True,
-    ):
-        self.kp = jnp.asarray(kp, dtype=float)
-        self.kd = jnp.asarray(kd, dtype=float)
-        self.ki = jnp.asarray(ki, dtype=float)
-        self.tau_max = jnp.asarray(tau_max, dtype=float)
-        if k_aw is None:
+    def __post_init__(self):
+        if self.k_aw is None:
             # T_t = T_i; an axis without P action gets 1 (it only matters when saturated).
-            k_aw = jnp.where(self.kp > 0, self.kp, 1.0)
-        self.k_aw = jnp.asarray(k_aw, dtype=float)
-        self.sharpness = jnp.asarray(sharpness, dtype=float)
-        self.smooth = bool(smooth)
-        self.anti_windup = bool(anti_windup)
-        for name in ("kp", "kd", "ki", "tau_max", "k_aw"):
-            check.check_shape(name, getattr(self, name), (3,))
-        for name in ("kp", "kd", "ki"):
-            check.check_nonnegative(name, getattr(self, name))
-            check.check_finite(name, getattr(self, name))
-        check.check_positive("tau_max", self.tau_max)
-        check.check_positive("k_aw", self.k_aw)
-        check.check_finite("k_aw", self.k_aw)
-        check.check_shape("sharpness", self.sharpness, ())
-        check.check_positive("sharpness", self.sharpness)
+            kp = check.as_float(self.kp)
+            self.k_aw = jnp.where(kp > 0, kp, 1.0)
+
+    def __check_init__(self):
+        check.check_fields(self, _CHECKS)
 
 
 def default_dp_gains(
@@ -158,23 +146,6 @@ def default_dp_gains(
     k_track = jnp.sqrt(jnp.where(product > 0, product, 1.0))
     k_aw = jnp.where(product > 0, k_track, kp)
     return DPParams(kp, kd, ki, tau_max, k_aw, sharpness, smooth, anti_windup)
-
-
-def reference_mass_damping3() -> tuple[Float[Array, "3"], Float[Array, "3"]]:
-    """3-DOF (surge, sway, yaw) mass and linear damping of the reference vessel (§12).
-
-    M = rigid + added mass: (m + A11, m + A22, I_zz + A66) [kg, kg, kg·m²];
-    D = the linear damping of those DOFs [kg/s, kg/s, kg·m²/s]. Crane and payload are
-    left out (19 t + 100 t, under 1 % of the vessel's mass): a design model, not the plant.
-    """
-    from ..reference import reference_hydrodynamics, reference_vessel
-
-    hydro = reference_hydrodynamics()
-    vessel = reference_vessel()
-    # The CG lies on the body z axis, so I_zz about the CG is I_zz about the origin.
-    rigid = jnp.stack([vessel.mass, vessel.mass, vessel.inertia[2, 2]])
-    idx = jnp.array([0, 1, 5])
-    return rigid + hydro.added_mass[idx], hydro.linear_damping[idx]
 
 
 def dp_errors(

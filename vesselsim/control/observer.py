@@ -47,6 +47,25 @@ DEFAULT_K3_RATIO = 0.1
 DEFAULT_BIAS_TIME = 1000.0
 
 
+_DOF = check.shape(3)
+_CHECKS = {
+    "omega0": (_DOF, "positive", "finite"),
+    "lam": (_DOF, "nonnegative"),
+    "k1": (
+        check.shape(6),
+        "finite",
+        check.sub("{}[:3]", (-np.inf, 0.0), part=lambda k1: k1[:3]),
+        check.sub("{}[3:]", "nonnegative", part=lambda k1: k1[3:]),
+    ),
+    "k2": (_DOF, "nonnegative", "finite"),
+    "k3": (_DOF, "nonnegative", "finite"),
+    "k4": (_DOF, "nonnegative", "finite"),
+    "t_b": (_DOF, "positive"),
+    "mass": (_DOF, "positive", "finite"),
+    "damping": (_DOF, "nonnegative"),
+}
+
+
 class ObserverParams(eqx.Module):
     """Gains and model of the passive observer; every number is an array leaf.
 
@@ -63,42 +82,18 @@ class ObserverParams(eqx.Module):
         damping: (3,) linear damping D [kg/s, kg/s, kg·m²/s], >= 0.
     """
 
-    omega0: Float[Array, "3"]
-    lam: Float[Array, "3"]
-    k1: Float[Array, "6"]
-    k2: Float[Array, "3"]
-    k3: Float[Array, "3"]
-    k4: Float[Array, "3"]
-    t_b: Float[Array, "3"]
-    mass: Float[Array, "3"]
-    damping: Float[Array, "3"]
+    omega0: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    lam: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    k1: Float[Array, "6"] = eqx.field(converter=check.as_float)
+    k2: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    k3: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    k4: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    t_b: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    mass: Float[Array, "3"] = eqx.field(converter=check.as_float)
+    damping: Float[Array, "3"] = eqx.field(converter=check.as_float)
 
-    def __init__(self, omega0, lam, k1, k2, k3, k4, t_b, mass, damping):
-        self.omega0 = jnp.asarray(omega0, dtype=float)
-        self.lam = jnp.asarray(lam, dtype=float)
-        self.k1 = jnp.asarray(k1, dtype=float)
-        self.k2 = jnp.asarray(k2, dtype=float)
-        self.k3 = jnp.asarray(k3, dtype=float)
-        self.k4 = jnp.asarray(k4, dtype=float)
-        self.t_b = jnp.asarray(t_b, dtype=float)
-        self.mass = jnp.asarray(mass, dtype=float)
-        self.damping = jnp.asarray(damping, dtype=float)
-        for name in ("omega0", "lam", "k2", "k3", "k4", "t_b", "mass", "damping"):
-            check.check_shape(name, getattr(self, name), (3,))
-        check.check_shape("k1", self.k1, (6,))
-        check.check_positive("omega0", self.omega0)
-        check.check_finite("omega0", self.omega0)
-        check.check_nonnegative("lam", self.lam)
-        check.check_finite("k1", self.k1)
-        check.check_in_range("k1[:3]", self.k1[:3], -np.inf, 0.0)
-        check.check_nonnegative("k1[3:]", self.k1[3:])
-        for name in ("k2", "k3", "k4"):
-            check.check_nonnegative(name, getattr(self, name))
-            check.check_finite(name, getattr(self, name))
-        check.check_positive("t_b", self.t_b)
-        check.check_positive("mass", self.mass)
-        check.check_finite("mass", self.mass)
-        check.check_nonnegative("damping", self.damping)
+    def __check_init__(self):
+        check.check_fields(self, _CHECKS)
 
 
 def default_observer_gains(

@@ -29,6 +29,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _validation as check
+from .saturation import DEFAULT_SHARPNESS, saturate
 
 #: Vessel reference model of MODEL.md §12 (default): ω_r [rad/s], ζ_r [-], and the rate
 #: limits (N [m/s], E [m/s], ψ [rad/s]).
@@ -43,9 +44,6 @@ VESSEL_ANGULAR = (False, False, True)
 CRANE_REFERENCE_OMEGA = 0.5
 CRANE_REFERENCE_ZETA = 1.0
 CRANE_RATE_LIMITS = (0.05, 0.05, 0.05)
-
-#: Default dimensionless sharpness of the smooth saturation (see `saturate`).
-DEFAULT_SHARPNESS = 20.0
 
 
 # --- Shared helpers ---------------------------------------------------------------------
@@ -64,46 +62,25 @@ def wrap_where(error: Float[Array, " d"], angular: tuple[bool, ...]) -> Float[Ar
     return jnp.where(mask, wrap_angle(error), error)
 
 
-def _logcosh(x: Array) -> Array:
-    # log cosh x + log 2, overflow-free for large |x|; the constant cancels where used.
-    return jnp.logaddexp(x, -x)
-
-
-def saturate(
-    x: Float[Array, " d"],
-    limit: Float[Array, " d"],
-    sharpness: Float[Array, ""] | float = DEFAULT_SHARPNESS,
-    smooth: bool = False,
-) -> Float[Array, " d"]:
-    """Clip `x` to [−limit, limit] elementwise; `limit` may be +inf (no limit).
-
-    Exact (`smooth=False`): `clip(x, −limit, limit)`.
-
-    Smooth (`smooth=True`): the integral of a tanh-smoothed unit box,
-
-        sat_k(x) = [log cosh(s (x + a)) − log cosh(s (x − a))] / (2 s),   s = k / a,
-
-    whose slope is (tanh(s(x + a)) − tanh(s(x − a))) / 2. It is odd, increasing and
-    strictly inside (−a, a), so it keeps every invariance the clip has; it differs from
-    the clip by at most a·ln2/(2k) (at |x| = a) and converges to it as the dimensionless
-    sharpness k grows. `smooth` is static (Python bool); `sharpness` is an array leaf.
-    """
-    x = jnp.asarray(x)
-    limit = jnp.asarray(limit)
-    if not smooth:
-        return jnp.clip(x, -limit, limit)
-    finite = jnp.isfinite(limit)
-    # Double `where` keeps the gradient finite on the unlimited entries.
-    a = jnp.where(finite, limit, 1.0)
-    s = sharpness / a
-    soft = (_logcosh(s * (x + a)) - _logcosh(s * (x - a))) / (2.0 * s)
-    # The difference of two large log-cosh values can round an ulp past ±a far outside
-    # the limit, where the slope is 0 anyway; the clip keeps the bound exact.
-    soft = jnp.clip(soft, -a, a)
-    return jnp.where(finite, soft, x)
-
-
 # --- Reference model --------------------------------------------------------------------
+
+
+def _flags(angular) -> tuple[bool, ...] | None:
+    return None if angular is None else tuple(bool(a) for a in angular)
+
+
+def _one_per_dof(name, angular, params) -> None:
+    if len(angular) != params.v_max.shape[0]:
+        raise ValueError(f"{name} must have {params.v_max.shape[0]} entries, got {len(angular)}")
+
+
+_FILTER_CHECKS = {
+    "angular": (_one_per_dof,),
+    "omega": ("positive", "finite"),
+    "zeta": ("positive", "finite"),
+    "v_max": (check.shape("d"), "positive"),
+    "sharpness": (check.shape(), "positive"),
+}
 
 
 class ReferenceFilterParams(eqx.Module):
@@ -121,44 +98,24 @@ class ReferenceFilterParams(eqx.Module):
             to (−π, π].
     """
 
-    omega: Float[Array, " d"]
-    zeta: Float[Array, " d"]
-    v_max: Float[Array, " d"]
-    sharpness: Float[Array, ""]
-    smooth: bool = eqx.field(static=True)
-    angular: tuple[bool, ...] = eqx.field(static=True)
+    omega: Float[Array, " d"] = eqx.field(converter=check.as_float)
+    zeta: Float[Array, " d"] = eqx.field(converter=check.as_float)
+    v_max: Float[Array, " d"] = eqx.field(converter=check.as_float)
+    sharpness: Float[Array, ""] = eqx.field(converter=check.as_float, default=DEFAULT_SHARPNESS)
+    smooth: bool = eqx.field(static=True, converter=bool, default=False)
+    angular: tuple[bool, ...] = eqx.field(static=True, converter=_flags, default=None)
 
-    def __init__(
-        self,
-        omega,
-        zeta,
-        v_max,
-        sharpness=DEFAULT_SHARPNESS,
-        smooth: bool = False,
-        angular: tuple[bool, ...] | None = None,
-    ):
-        v_max = jnp.asarray(v_max, dtype=float)
-        if v_max.ndim != 1:
-            raise ValueError(f"v_max must have shape (d,), got {v_max.shape}")
-        shape = v_max.shape
-        self.v_max = v_max
-        # Scalars are a convenience: one ω_r or ζ_r for every DOF.
-        self.omega = jnp.broadcast_to(jnp.asarray(omega, dtype=float), shape)
-        self.zeta = jnp.broadcast_to(jnp.asarray(zeta, dtype=float), shape)
-        self.sharpness = jnp.asarray(sharpness, dtype=float)
-        self.smooth = bool(smooth)
-        self.angular = (
-            tuple(bool(a) for a in angular) if angular is not None else (False,) * shape[0]
-        )
-        if len(self.angular) != shape[0]:
-            raise ValueError(f"angular must have {shape[0]} entries, got {len(self.angular)}")
-        check.check_positive("omega", self.omega)
-        check.check_finite("omega", self.omega)
-        check.check_positive("zeta", self.zeta)
-        check.check_finite("zeta", self.zeta)
-        check.check_positive("v_max", self.v_max)
-        check.check_shape("sharpness", self.sharpness, ())
-        check.check_positive("sharpness", self.sharpness)
+    def __post_init__(self):
+        d = np.shape(self.v_max)
+        if len(d) == 1:  # any other v_max is reported by __check_init__
+            # Scalars are a convenience: one ω_r or ζ_r for every DOF.
+            self.omega = jnp.broadcast_to(check.as_float(self.omega), d)
+            self.zeta = jnp.broadcast_to(check.as_float(self.zeta), d)
+            if self.angular is None:
+                self.angular = (False,) * d[0]
+
+    def __check_init__(self):
+        check.check_fields(self, _FILTER_CHECKS)
 
 
 class ReferenceState(eqx.Module):
@@ -240,6 +197,17 @@ def crane_reference_filter(
 # --- Set-point schedules ----------------------------------------------------------------
 
 
+def _increasing(name, times, schedule) -> None:
+    if check.is_concrete(times) and not np.all(np.diff(np.asarray(times)) > 0):
+        raise ValueError(f"{name} must be strictly increasing, got {np.asarray(times).tolist()}")
+
+
+_SCHEDULE_CHECKS = {
+    "times": (check.shape("s", nonempty=True), "finite", _increasing),
+    "targets": (check.shape("s", "d"), "finite"),
+}
+
+
 class StepSchedule(eqx.Module):
     """Piecewise-constant set-points: from `times[i]` on, the reference is `targets[i]`.
 
@@ -250,24 +218,11 @@ class StepSchedule(eqx.Module):
             `schedule_value`.
     """
 
-    times: Float[Array, " s"]
-    targets: Float[Array, "s d"]
+    times: Float[Array, " s"] = eqx.field(converter=check.as_float)
+    targets: Float[Array, "s d"] = eqx.field(converter=check.as_float)
 
-    def __init__(self, times, targets):
-        self.times = jnp.asarray(times, dtype=float)
-        self.targets = jnp.asarray(targets, dtype=float)
-        if self.times.ndim != 1 or self.times.shape[0] < 1:
-            raise ValueError(f"times must have shape (s,) with s >= 1, got {self.times.shape}")
-        if self.targets.ndim != 2 or self.targets.shape[0] != self.times.shape[0]:
-            raise ValueError(
-                f"targets must have shape ({self.times.shape[0]}, d), got {self.targets.shape}"
-            )
-        check.check_finite("times", self.times)
-        check.check_finite("targets", self.targets)
-        if check.is_concrete(self.times):
-            t = np.asarray(self.times)
-            if not np.all(np.diff(t) > 0):
-                raise ValueError(f"times must be strictly increasing, got {t.tolist()}")
+    def __check_init__(self):
+        check.check_fields(self, _SCHEDULE_CHECKS)
 
 
 def schedule_value(
@@ -293,21 +248,3 @@ def schedule_value(
     else:
         weights = jnp.where(t >= schedule.times, 1.0, 0.0)
     return initial + weights @ jumps
-
-
-def case_study_initial() -> Float[Array, "3"]:
-    """Start of the case study (MODEL.md §13): N = 0 m, E = 0 m, ψ = −25° (in rad)."""
-    return jnp.array([0.0, 0.0, np.deg2rad(-25.0)])
-
-
-def case_study_schedule() -> StepSchedule:
-    """The DP manoeuvre of MODEL.md §13, from `case_study_initial()`:
-
-    +80 m north at 100 s, +20 m east at 1100 s, heading to +25° at 1600 s (stop at 3000 s).
-    Targets are absolute (N [m], E [m], ψ [rad]).
-    """
-    psi0, psi1 = np.deg2rad(-25.0), np.deg2rad(25.0)
-    return StepSchedule(
-        times=[100.0, 1100.0, 1600.0],
-        targets=[[80.0, 0.0, psi0], [80.0, 20.0, psi0], [80.0, 20.0, psi1]],
-    )

@@ -30,9 +30,17 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _validation as check
+from ..constants import RHO_WATER
 from ..thrusters import ThrusterParams, bollard_point
+from .saturation import SMOOTH_ORDER, saturate_rational
 
-SMOOTH_ORDER = 8
+_PER_THRUSTER = check.shape("m")
+_CHECKS = {
+    "k_p": (_PER_THRUSTER, "nonnegative"),
+    "k_i": (_PER_THRUSTER, "nonnegative"),
+    "k_aw": (_PER_THRUSTER, "nonnegative"),
+    "q_max": (_PER_THRUSTER, "positive"),
+}
 
 
 class ThrustControlGains(eqx.Module):
@@ -42,28 +50,18 @@ class ThrustControlGains(eqx.Module):
     q_max: motor torque cap Q_max [N·m], the torque limit at and near ω_p = 0.
     """
 
-    k_p: Float[Array, " m"]
-    k_i: Float[Array, " m"]
-    k_aw: Float[Array, " m"]
-    q_max: Float[Array, " m"]
+    k_p: Float[Array, " m"] = eqx.field(converter=check.as_float_1d)
+    k_i: Float[Array, " m"] = eqx.field(converter=check.as_float_1d)
+    k_aw: Float[Array, " m"] = eqx.field(converter=check.as_float_1d)
+    q_max: Float[Array, " m"] = eqx.field(converter=check.as_float_1d)
 
-    def __init__(self, k_p, k_i, k_aw, q_max):
-        self.k_p, self.k_i, self.k_aw, self.q_max = (
-            jnp.atleast_1d(jnp.asarray(x, dtype=float)) for x in (k_p, k_i, k_aw, q_max)
-        )
-        m = self.k_p.shape
-        if len(m) != 1:
-            raise ValueError(f"k_p must have shape (m,), got {self.k_p.shape}")
-        for name in ("k_i", "k_aw", "q_max"):
-            check.check_shape(name, getattr(self, name), m)
-        for name in ("k_p", "k_i", "k_aw"):
-            check.check_nonnegative(name, getattr(self, name))
-        check.check_positive("q_max", self.q_max)
+    def __check_init__(self):
+        check.check_fields(self, _CHECKS)
 
 
 def default_thrust_gains(
     thrusters: ThrusterParams,
-    rho=1025.0,
+    rho=RHO_WATER,
     *,
     proportional: float = 0.5,
     integral_time: float = 0.25,
@@ -105,22 +103,6 @@ def torque_limit(
     return p_max / jnp.maximum(jnp.abs(omega_p), omega_min)
 
 
-def saturate(
-    x: Float[Array, " m"],
-    limit: Float[Array, " m"],
-    *,
-    smooth: bool = False,
-    order: int = SMOOTH_ORDER,
-):
-    """sat(x, ±limit): an exact clip, or x / (1 + (x/limit)ⁿ)^(1/n) with |result| < limit.
-
-    order: static even exponent n of the smooth variant; larger is closer to the clip.
-    """
-    if smooth:
-        return x / (1.0 + (x / limit) ** order) ** (1.0 / order)
-    return jnp.clip(x, -limit, limit)
-
-
 def thrust_controller_derivative(
     gains: ThrustControlGains,
     state: Float[Array, " m"],
@@ -142,5 +124,5 @@ def thrust_controller_derivative(
     e_t = T_c - T_m
     q_d = gains.k_p * e_t + gains.k_i * state
     q_lim = torque_limit(omega_p, p_max, gains.q_max, smooth=smooth)
-    q_m = saturate(q_d, q_lim, smooth=smooth)
+    q_m = saturate_rational(q_d, q_lim, smooth=smooth)
     return q_m, e_t + gains.k_aw * (q_m - q_d)

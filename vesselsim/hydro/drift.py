@@ -21,10 +21,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .._validation import check_in_range, check_positive
+from ..constants import GRAVITY, RHO_WATER
 from .sea import SeaState
-
-RHO_WATER = 1025.0  # kg/m³
-GRAVITY = 9.81  # m/s²
 
 
 def drift_envelope(sea: SeaState, t: ArrayLike) -> Float[Array, ""]:

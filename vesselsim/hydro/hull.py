@@ -3,10 +3,25 @@
 from __future__ import annotations
 
 import equinox as eqx
-import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _validation as check
+
+
+def _floats_with_freeboard(name, draught, hull) -> None:
+    if check.is_concrete((draught, hull.depth)) and not 0.0 < float(draught) < float(hull.depth):
+        raise ValueError(
+            f"{name} must lie in (0, depth = {float(hull.depth)}) m so the hull "
+            f"floats with freeboard, got {float(draught)}"
+        )
+
+
+_CHECKS = {
+    "length": ("positive",),
+    "beam": ("positive",),
+    "depth": ("positive",),
+    "draught": (_floats_with_freeboard,),
+}
 
 
 class BoxHull(eqx.Module):
@@ -16,24 +31,13 @@ class BoxHull(eqx.Module):
     is at body z = T₀ and the deck at z = −(H − T₀).
     """
 
-    length: Float[Array, ""]
-    beam: Float[Array, ""]
-    depth: Float[Array, ""]
-    draught: Float[Array, ""]
+    length: Float[Array, ""] = eqx.field(converter=check.as_float)
+    beam: Float[Array, ""] = eqx.field(converter=check.as_float)
+    depth: Float[Array, ""] = eqx.field(converter=check.as_float)
+    draught: Float[Array, ""] = eqx.field(converter=check.as_float)
 
-    def __init__(self, length, beam, depth, draught):
-        self.length, self.beam, self.depth, self.draught = (
-            jnp.asarray(x, dtype=float) for x in (length, beam, depth, draught)
-        )
-        for name in ("length", "beam", "depth"):
-            check.check_positive(f"hull.{name}", getattr(self, name))
-        if check.is_concrete((self.draught, self.depth)) and not 0.0 < float(self.draught) < float(
-            self.depth
-        ):
-            raise ValueError(
-                f"hull.draught must lie in (0, depth = {float(self.depth)}) m so the hull "
-                f"floats with freeboard, got {float(self.draught)}"
-            )
+    def __check_init__(self):
+        check.check_fields(self, _CHECKS, prefix="hull.")
 
     @property
     def waterplane_area(self) -> Float[Array, ""]:

@@ -8,18 +8,31 @@ mass itself is not a force: it joins the IC-field inertia (`added_mass_matrix`).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _validation as check
+from ..constants import GRAVITY, RHO_WATER
 from ..kinematics import rotation
+from ..ports import vessel_wrench
 from .damping import current_added_mass_correction, damping_force
 from .drift import drift_force
 from .hull import BoxHull
 from .restoring import buoyancy_force
 from .sea import SeaState, calm_sea
 from .waves import BottomGrid, PanelMesh, wave_excitation
+
+_HYDRO_CHECKS = {
+    "added_mass": (check.shape(6), "nonnegative"),
+    "linear_damping": (check.shape(6), "nonnegative"),
+    "drag_coefficient": ("nonnegative",),
+    "drift_coefficients": (check.shape(2), (0.0, 1.0)),
+    "rho": ("positive",),
+    "g": ("positive",),
+}
 
 
 class Hydrodynamics(eqx.Module):
@@ -33,40 +46,15 @@ class Hydrodynamics(eqx.Module):
 
     hull: BoxHull
     panels: BottomGrid | PanelMesh
-    added_mass: Float[Array, "6"]
-    linear_damping: Float[Array, "6"]
-    drag_coefficient: Float[Array, ""]
-    drift_coefficients: Float[Array, "2"]
-    rho: Float[Array, ""]
-    g: Float[Array, ""]
+    added_mass: Float[Array, "6"] = eqx.field(converter=check.as_float)
+    linear_damping: Float[Array, "6"] = eqx.field(converter=check.as_float)
+    drag_coefficient: Float[Array, ""] = eqx.field(converter=check.as_float, default=1.0)
+    drift_coefficients: Float[Array, "2"] = eqx.field(converter=check.as_float, default=(0.3, 0.5))
+    rho: Float[Array, ""] = eqx.field(converter=check.as_float, default=RHO_WATER)
+    g: Float[Array, ""] = eqx.field(converter=check.as_float, default=GRAVITY)
 
-    def __init__(
-        self,
-        hull,
-        panels,
-        added_mass,
-        linear_damping,
-        drag_coefficient=1.0,
-        drift_coefficients=(0.3, 0.5),
-        rho=1025.0,
-        g=9.81,
-    ):
-        self.hull, self.panels = hull, panels
-        self.added_mass = jnp.asarray(added_mass, dtype=float)
-        self.linear_damping = jnp.asarray(linear_damping, dtype=float)
-        self.drag_coefficient = jnp.asarray(drag_coefficient, dtype=float)
-        self.drift_coefficients = jnp.asarray(drift_coefficients, dtype=float)
-        self.rho = jnp.asarray(rho, dtype=float)
-        self.g = jnp.asarray(g, dtype=float)
-        check.check_shape("added_mass", self.added_mass, (6,))
-        check.check_nonnegative("added_mass", self.added_mass)
-        check.check_shape("linear_damping", self.linear_damping, (6,))
-        check.check_nonnegative("linear_damping", self.linear_damping)
-        check.check_nonnegative("drag_coefficient", self.drag_coefficient)
-        check.check_shape("drift_coefficients", self.drift_coefficients, (2,))
-        check.check_in_range("drift_coefficients", self.drift_coefficients, 0.0, 1.0)
-        check.check_positive("rho", self.rho)
-        check.check_positive("g", self.g)
+    def __check_init__(self):
+        check.check_fields(self, _HYDRO_CHECKS)
 
     @property
     def projected_area(self) -> Float[Array, "3"]:
@@ -79,37 +67,58 @@ class Hydrodynamics(eqx.Module):
         return jnp.diag(jnp.concatenate([self.added_mass, jnp.zeros(n - 6)]))
 
 
+_ENV_CHECKS = {"current": (check.shape(3), "finite")}
+
+
+def _calm_if_none(sea: SeaState | None) -> SeaState:
+    return calm_sea() if sea is None else sea
+
+
 class Environment(eqx.Module):
     """The sea state and a uniform current `current` (3,) [m/s], NED, constant in time."""
 
-    sea: SeaState
-    current: Float[Array, "3"]
+    sea: SeaState = eqx.field(converter=_calm_if_none, default=None)
+    current: Float[Array, "3"] = eqx.field(converter=check.as_float, default=(0.0, 0.0, 0.0))
 
-    def __init__(self, sea: SeaState | None = None, current=(0.0, 0.0, 0.0)):
-        self.sea = calm_sea() if sea is None else sea
-        self.current = jnp.asarray(current, dtype=float)
-        check.check_shape("current", self.current, (3,))
-        check.check_finite("current", self.current)
+    def __check_init__(self):
+        check.check_fields(self, _ENV_CHECKS)
 
 
-def vessel_hydro_force(
-    hydro: Hydrodynamics, env: Environment, t, q: Float[Array, " n"], omega: Float[Array, " n"]
-) -> Float[Array, "6"]:
-    """Sum of the hydrodynamic loads on the vessel in body axes, about the body origin (6,)."""
-    rot = rotation(q[3:6])
+class HullLoads(NamedTuple):
+    """The hydrodynamic loads on the vessel-origin port, each (6,), body axes [N, N·m]."""
+
+    restoring: Float[Array, "6"]  # buoyancy (§5)
+    hydrodynamics: Float[Array, "6"]  # damping with current, added-mass current term (§6–7)
+    waves: Float[Array, "6"]  # first-order excitation (§8)
+    drift: Float[Array, "6"]  # second-order drift (§8)
+
+
+def hull_loads(
+    hydro: Hydrodynamics,
+    env: Environment,
+    t,
+    q: Float[Array, " n"],
+    omega: Float[Array, " n"],
+    rot: Float[Array, "3 3"] | None = None,
+) -> HullLoads:
+    """Every hydrodynamic load on the hull at (t, q, ω), named (MODEL.md §5–8).
+
+    rot: R(Θ) when the caller has it (the port step does).
+    """
+    rot = rotation(q[3:6]) if rot is None else rot
     nu = omega[0:6]
     nu_r = nu - jnp.concatenate([rot.T @ env.current, jnp.zeros(3)])
     c_surge, c_sway = hydro.drift_coefficients[0], hydro.drift_coefficients[1]
-    return (
-        buoyancy_force(hydro.hull, q, hydro.rho, hydro.g)
-        + damping_force(
-            hydro.linear_damping, hydro.drag_coefficient, hydro.projected_area, hydro.rho, nu_r
-        )
-        + current_added_mass_correction(hydro.added_mass, nu, nu_r)
-        + wave_excitation(
+    damping = damping_force(
+        hydro.linear_damping, hydro.drag_coefficient, hydro.projected_area, hydro.rho, nu_r
+    )
+    return HullLoads(
+        restoring=buoyancy_force(hydro.hull, q, hydro.rho, hydro.g),
+        hydrodynamics=damping + current_added_mass_correction(hydro.added_mass, nu, nu_r),
+        waves=wave_excitation(
             hydro.panels, env.sea, t, q[0:3], rot, hydro.added_mass[0:3], hydro.rho, hydro.g
-        )
-        + drift_force(
+        ),
+        drift=drift_force(
             env.sea,
             t,
             q[5],
@@ -119,11 +128,18 @@ def vessel_hydro_force(
             c_sway,
             hydro.rho,
             hydro.g,
-        )  # fmt: skip
+        ),
     )
+
+
+def vessel_hydro_force(
+    hydro: Hydrodynamics, env: Environment, t, q: Float[Array, " n"], omega: Float[Array, " n"]
+) -> Float[Array, "6"]:
+    """Sum of the hydrodynamic loads on the vessel in body axes, about the body origin (6,)."""
+    return sum(hull_loads(hydro, env, t, q, omega))
 
 
 def hydro_quasi_force(t, q, omega, args) -> Float[Array, " n"]:
     """`QuasiForce` for the multibody solve: args = (Hydrodynamics, Environment)."""
     hydro, env = args
-    return jnp.zeros(q.shape[0]).at[0:6].set(vessel_hydro_force(hydro, env, t, q, omega))
+    return vessel_wrench(q.shape[0], vessel_hydro_force(hydro, env, t, q, omega))

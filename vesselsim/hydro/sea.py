@@ -21,12 +21,12 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._validation import check_finite, check_nonnegative, is_concrete
+from ..constants import GRAVITY
 from .spectrum import check_jonswap_parameters, jonswap_shape
 
 #: Default frequency range of the discretised spectrum [rad/s] (MODEL.md §12).
 OMEGA_MIN = 2.0 * np.pi / 15.0
 OMEGA_MAX = 2.0 * np.pi / 1.2
-GRAVITY = 9.81  # m/s²
 
 
 class SeaState(eqx.Module):

@@ -37,11 +37,26 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validation import check_positive, is_concrete
+from .. import _validation as check
+from ..constants import GRAVITY, RHO_WATER
 from .sea import SeaState
 
-RHO_WATER = 1025.0  # kg/m³
-GRAVITY = 9.81  # m/s²
+
+def _unit_rows(name, value, obj) -> None:
+    if check.is_concrete(value):
+        norms = np.linalg.norm(np.asarray(value), axis=1)
+        if not np.allclose(norms, 1.0, rtol=0.0, atol=1e-9):
+            raise ValueError(
+                f"{name} must be unit vectors, got lengths in "
+                f"[{norms.min():.6g}, {norms.max():.6g}]"
+            )
+
+
+_MESH_CHECKS = {
+    "areas": (check.shape("P", nonempty=True), "positive"),
+    "centres": (check.shape("P", 3),),
+    "normals": (check.shape("P", 3), _unit_rows),
+}
 
 
 class PanelMesh(eqx.Module):
@@ -53,35 +68,37 @@ class PanelMesh(eqx.Module):
         normals: (P, 3) outward unit normals (out of the hull, into the water), body frame.
     """
 
-    centres: Float[Array, "P 3"]
-    areas: Float[Array, " P"]
-    normals: Float[Array, "P 3"]
-
-    def __init__(self, centres: ArrayLike, areas: ArrayLike, normals: ArrayLike):
-        self.centres = jnp.asarray(centres, dtype=float)
-        self.areas = jnp.asarray(areas, dtype=float)
-        self.normals = jnp.asarray(normals, dtype=float)
+    centres: Float[Array, "P 3"] = eqx.field(converter=check.as_float)
+    areas: Float[Array, " P"] = eqx.field(converter=check.as_float)
+    normals: Float[Array, "P 3"] = eqx.field(converter=check.as_float)
 
     def __check_init__(self):
-        p = np.shape(self.areas)
-        if len(p) != 1 or p[0] < 1:
-            raise ValueError(f"areas must have shape (P,) with P >= 1, got {p}")
-        for name in ("centres", "normals"):
-            got = np.shape(getattr(self, name))
-            if got != (p[0], 3):
-                raise ValueError(f"{name} must have shape ({p[0]}, 3), got {got}")
-        check_positive("areas", self.areas)
-        if is_concrete(self.normals):
-            norms = np.linalg.norm(np.asarray(self.normals), axis=1)
-            if not np.allclose(norms, 1.0, rtol=0.0, atol=1e-9):
-                raise ValueError(
-                    f"normals must be unit vectors, got lengths in "
-                    f"[{norms.min():.6g}, {norms.max():.6g}]"
-                )
+        check.check_fields(self, _MESH_CHECKS)
 
     @property
     def n_panels(self) -> int:
         return self.areas.shape[0]
+
+
+def _count(name, value, obj) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+
+
+def _scalar(name, value, obj) -> None:
+    if np.shape(value) != ():
+        raise ValueError(f"{name} must be a scalar, got shape {np.shape(value)}")
+
+
+_GRID_CHECKS = {
+    "n_x": (_count,),
+    "n_y": (_count,),
+    "length": (_scalar, "positive"),
+    "beam": (_scalar, "positive"),
+    "keel_z": (_scalar,),
+    "centre_x": (_scalar,),
+    "centre_y": (_scalar,),
+}
 
 
 class BottomGrid(eqx.Module):
@@ -109,17 +126,7 @@ class BottomGrid(eqx.Module):
     n_y: int = eqx.field(static=True)
 
     def __check_init__(self):
-        for name in ("n_x", "n_y"):
-            n = getattr(self, name)
-            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {n!r}")
-        for name in ("length", "beam", "keel_z", "centre_x", "centre_y"):
-            if np.shape(getattr(self, name)) != ():
-                raise ValueError(
-                    f"{name} must be a scalar, got shape {np.shape(getattr(self, name))}"
-                )
-        check_positive("length", self.length)
-        check_positive("beam", self.beam)
+        check.check_fields(self, _GRID_CHECKS)
 
     @property
     def dx(self) -> Float[Array, ""]:

@@ -2,7 +2,7 @@
 
 `write_results` writes an output directory: `results.nc` (every saved signal, dims
 ("case", "time", component)), `summary.json` (`CaseStudyResult.summary`), the figures of
-`case_study_figures` and `report.md`. Frames: positions NED [m] (D positive down),
+`studies.figures` and `report.md`. Frames: positions NED [m] (D positive down),
 velocities in body axes (x forward, y starboard, z down). Angles are radians in the files
 and degrees in the report and figures.
 """
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import case_study_figures as figures
-from .analysis import rms, wrap
+from ..analysis import rms, wrap
+from . import figures
 from .case_study import ROLL_BAND
 
 TITLE = "vesselsim case study: DP manoeuvre of the crane vessel, loaded and unloaded"
@@ -340,7 +340,7 @@ def write_results(result, out_dir) -> dict[str, Path]:
     place only after the figures and the report: a present `results.nc` marks a complete
     directory, and an interruption (KeyboardInterrupt included) or error leaves neither a
     partial `results.nc` nor the temporary files. Returns name -> path: "results",
-    "summary", "report" and the figure names of `case_study_figures.FIGURES`.
+    "summary", "report" and the figure names of `studies.figures.FIGURES`.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -619,7 +619,9 @@ def _info_rows(info: dict) -> list[list[str]]:
         "duration_s": "s",
         "hs_m": "m",
         "tp_s": "s",
-        "heading_deg": "deg",
+        "waves_from_deg": "deg",
+        "payload_mass_kg": "kg",
+        "wire_length_m": "m",
         "save_interval_s": "s",
         "wall_time_s": "s",
         "compile_time_s": "s",

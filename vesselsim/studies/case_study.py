@@ -3,7 +3,8 @@
 Both cases use the same controllers (DP, observer, thrust control and crane drives), tuned
 on the unloaded vessel. They differ only in the wire's `attached` leaf (1 loaded, 0
 unloaded) and in their initial static pose, so they run as one `vmap` batch: one compiled
-IMEX solve advancing both.
+IMEX solve advancing both. The payload and wire are parameters (`PayloadParams`,
+`WireParams`): `run_case_study(payload=..., wire_length=...)`.
 """
 
 from __future__ import annotations
@@ -15,27 +16,31 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
-from .analysis import band_power, rms, wrap
-from .closed_loop import (
-    ClosedLoopRun,
-    DPController,
-    _chunks,
-    _join,
-    _progress_bar,
-    check_run,
+from ..analysis import band_power, rms, wrap
+from ..control.crane import CraneController, default_crane_controller
+from ..reference import (
+    SEA_FROM_DEG,
+    SEA_HS,
+    SEA_TP,
+    WIRE_LENGTH,
+    case_study_initial,
+    case_study_schedule,
     default_dp_controller,
-    default_solver,
-    initial_closed_loop_state,
-    solve_closed_loop,
+    reference_environment,
+    reference_model,
+    reference_payload,
+    reference_wire,
 )
-from .control.reference_filter import case_study_initial, case_study_schedule
-from .crane_wire import CraneController, default_crane_controller
-from .dp_runs import reference_environment
-from .reference import SEA_HS, SEA_TP
-from .simulate import _canonical
-from .system import reference_model
+from ..simulate import (
+    canonical,
+    default_solver,
+    run_in_chunks,
+    solve_closed_loop,
+    solver_name,
+)
+from ..system import ClosedLoopRun, DPController, initial_closed_loop_state
+from ..wire import PayloadParams
 
 CASES = ("loaded", "unloaded")
 #: Analysis window of the summary statistics [s] (MODEL.md §13, Fig. 19).
@@ -58,7 +63,7 @@ class CaseStudyResult:
     crane: CraneController | None = None
 
 
-def _check_inputs(cases, duration, hs, tp, dt):
+def _check_inputs(cases, duration, hs, tp, dt, wire_length):
     unknown = [c for c in cases if c not in CASES]
     if unknown or not cases:
         raise ValueError(f"cases must be a non-empty subset of {list(CASES)}, got {list(cases)}")
@@ -70,6 +75,8 @@ def _check_inputs(cases, duration, hs, tp, dt):
         raise ValueError(f"tp (peak period) must be > 0 s, got {tp}")
     if not 0 < dt <= duration:
         raise ValueError(f"dt (save interval) must be in (0, duration], got {dt}")
+    if not 0 < wire_length < np.inf:
+        raise ValueError(f"wire_length must be > 0 m and finite, got {wire_length}")
 
 
 def run_case_study(
@@ -78,36 +85,48 @@ def run_case_study(
     seed: int = 0,
     hs: float = SEA_HS,
     tp: float = SEA_TP,
-    heading_deg: float = 0.0,
+    waves_from_deg: float = SEA_FROM_DEG,
     dt: float = 0.5,
     progress: bool = True,
     dp: DPController | None = None,
     rtol: float = 1e-4,
     atol: float = 1e-4,
     crane_design=None,
+    payload: PayloadParams | None = None,
+    wire_length: float = WIRE_LENGTH,
 ) -> CaseStudyResult:
     """Run the case study; returns the runs and the summary (see `summarise`).
 
     cases: any of "loaded", "unloaded". duration [s], seed (sea-state phases), hs [m],
-    tp [s], heading_deg: waves from [deg, compass], dt: save interval [s]. dp: the DP
+    tp [s], waves_from_deg: waves from [deg, compass], dt: save interval [s]. dp: the DP
     controller (default: `default_dp_controller` with the §13 schedule). rtol, atol: the
     solver tolerances (KenCarp4 IMEX, wire implicit). crane_design: a
-    `vesselsim.crane_gains.CraneDesign` for the crane drives and reference model (default:
-    `default_crane_controller`'s gains).
+    `vesselsim.CraneDesign` for the crane drives and reference model (default:
+    `default_crane_controller`'s gains). payload: the load on the wire (default:
+    `reference_payload()`, 100 t of steel); wire_length: the wire's unstretched length [m].
     """
+    if isinstance(cases, str):
+        cases = (cases,)
     cases = tuple(cases)
-    _check_inputs(cases, duration, hs, tp, dt)
-    env = reference_environment(seed, hs, tp, heading_deg)
+    _check_inputs(cases, duration, hs, tp, dt, wire_length)
+    payload = reference_payload() if payload is None else payload
+    if not isinstance(payload, PayloadParams):
+        raise ValueError(f"payload must be a PayloadParams, got {type(payload).__name__}")
+    env = reference_environment(seed, hs, tp, waves_from_deg)
     if dp is None:
         dp = default_dp_controller(
             tp=tp, schedule=case_study_schedule(), start=case_study_initial()
         )
-    models = [reference_model(wire=1.0 if c == "loaded" else 0.0) for c in cases]
+
+    def wire(attached):
+        return reference_wire(attached=attached, payload=payload, length=wire_length)
+
+    models = [reference_model(wire=wire(1.0 if c == "loaded" else 0.0)) for c in cases]
     # Tuned on the unloaded case: the crane gains come from the unloaded static pose.
-    q_unloaded = initial_closed_loop_state(reference_model(wire=0.0), dp).q
+    q_unloaded = initial_closed_loop_state(reference_model(wire=wire(0.0)), dp).q
     crane = default_crane_controller(models[0].multibody, q_unloaded[6:])
     if crane_design is not None:
-        from .crane_gains import apply_crane_design, check_crane_design, joint_inertia
+        from ..control.design import apply_crane_design, check_crane_design, joint_inertia
 
         check_crane_design(crane_design, crane.setpoint.shape[0])
         inertia = joint_inertia(models[0].multibody, crane.setpoint)
@@ -116,54 +135,41 @@ def run_case_study(
     stack = lambda *xs: jnp.stack(xs)  # noqa: E731
     model_b = jax.tree_util.tree_map(stack, *models)
     state_b = jax.tree_util.tree_map(stack, *states)
-    model_b, env, dp, state_b, crane = _canonical((model_b, env, dp, state_b, crane))
+    model_b, env, dp, state_b, crane = canonical((model_b, env, dp, state_b, crane))
 
     ts = jnp.arange(0.0, duration + dt / 2, dt)
     tol = jnp.asarray([rtol, atol])
     # Chosen here from the concrete rtol: inside the solve it is an array leaf.
     solver = default_solver(models[0], rtol)
 
-    def solve(m, s, t):
-        return _solve_batch(m, env, dp, s, t, crane, tol, solver)
+    def solve(s, t):
+        return _solve_batch(model_b, env, dp, s, t, crane, tol, solver)
 
-    count = _chunks(ts.shape[0] - 1, most=30)
-    length = (ts.shape[0] - 1) // count
-    bar = _progress_bar(float(ts[-1])) if progress else None
-    runs, times = [], []
+    times = []
     start = time.perf_counter()
-    state = state_b
-    for i in range(count):
-        chunk = ts[i * length : (i + 1) * length + 1]
-        tick = time.perf_counter()
-        run = jax.block_until_ready(solve(model_b, state, chunk))
-        times.append(time.perf_counter() - tick)
-        check_run(run, float(chunk[0]))
-        state = jax.tree_util.tree_map(lambda x: x[:, -1], run.state)
-        runs.append(run)
-        if bar is not None:
-            bar.update(float(chunk[-1] - chunk[0]))
-    if bar is not None:
-        bar.close()
+    joined = run_in_chunks(
+        solve, state_b, ts, progress=progress, most=30, batched=True, timings=times
+    )
     wall = time.perf_counter() - start
     # Equal chunks share one compilation: the first chunk's extra time is the compile.
+    count = len(times)
     compile_time = times[0] - float(np.median(times[1:])) if count > 1 else float("nan")
-    joined = _join(runs, axis=1)
     per_case = {
         c: jax.tree_util.tree_map(lambda x, i=i: np.asarray(x[i]), joined)
         for i, c in enumerate(cases)
     }
-    steps = {
-        c: int(np.sum([np.asarray(r.num_steps)[i] for r in runs])) for i, c in enumerate(cases)
-    }
+    steps = {c: int(np.asarray(joined.num_steps)[i]) for i, c in enumerate(cases)}
     info = dict(
         cases=list(cases),
         duration_s=float(duration),
         seed=int(seed),
         hs_m=float(hs),
         tp_s=float(tp),
-        heading_deg=float(heading_deg),
+        waves_from_deg=float(waves_from_deg),
+        payload_mass_kg=float(payload.mass),
+        wire_length_m=float(wire_length),
         save_interval_s=float(dt),
-        solver=_solver_name(solver),
+        solver=solver_name(solver),
         rtol=float(rtol),
         atol=float(atol),
         wall_time_s=wall,
@@ -183,12 +189,6 @@ def run_case_study(
             steps=steps[c],
         )
     return CaseStudyResult(per_case, summary, info, dp, crane)
-
-
-def _solver_name(solver) -> str:
-    finder = getattr(solver, "root_finder", None)
-    kind = "Newton" if isinstance(finder, optx.Newton) else "chord"
-    return f"{type(solver).__name__} IMEX (wire implicit, {kind})"
 
 
 @eqx.filter_jit

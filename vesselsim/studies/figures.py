@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import _plt, wrap
+from ..analysis import wrap
 from .case_study import CASES, ROLL_BAND
 
 #: Window of the wire-shape snapshots [s] (MODEL.md §13: during the northward move).
@@ -43,9 +43,26 @@ FIGURES = {
 }
 
 
+def pyplot():
+    """matplotlib's pyplot on the file-only Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _runs(result) -> dict:
+    """The runs by case name: a `CaseStudyResult`'s, or a mapping name -> run (one run of
+    `vesselsim station-keeping` is {"station keeping": run})."""
+    return result.runs if hasattr(result, "runs") else dict(result)
+
+
 def _cases(result) -> list[str]:
     """The cases present, in the canonical order."""
-    return [c for c in CASES if c in result.runs] + [c for c in result.runs if c not in CASES]
+    runs = _runs(result)
+    return [c for c in CASES if c in runs] + [c for c in runs if c not in CASES]
 
 
 def _has_wire(run) -> bool:
@@ -72,7 +89,7 @@ def skipped_figures(result) -> dict[str, str]:
 
 
 def _save(fig, path: Path) -> Path:
-    plt = _plt()
+    plt = pyplot()
     try:
         fig.savefig(path, dpi=110)
     finally:
@@ -87,11 +104,11 @@ def _grid(ax):
 
 def figure_positions(result):
     """Fig. 15: N, E, ψ (actual, estimated, reference) and roll φ; one column per case."""
-    plt = _plt()
+    plt = pyplot()
     cases = _cases(result)
     fig, axes = plt.subplots(4, len(cases), figsize=(6.5 * len(cases), 10), squeeze=False)
     for col, case in enumerate(cases):
-        run = result.runs[case]
+        run = _runs(result)[case]
         t = np.asarray(run.t)
         q = np.asarray(run.state.q)
         eta_hat = np.asarray(run.signals.eta_hat)
@@ -130,13 +147,13 @@ def _share_rows(axes):
 
 def figure_velocities(result):
     """Fig. 16: body-axes u, v [m/s] and r [deg/s], actual against estimated; per case."""
-    plt = _plt()
+    plt = pyplot()
     cases = _cases(result)
     fig, axes = plt.subplots(3, len(cases), figsize=(6.5 * len(cases), 8), squeeze=False)
     rows = [("Surge u [m/s]", 0, 0, 1.0), ("Sway v [m/s]", 1, 1, 1.0)]
     rows.append(("Yaw rate r [deg/s]", 5, 2, float(np.rad2deg(1.0))))
     for col, case in enumerate(cases):
-        run = result.runs[case]
+        run = _runs(result)[case]
         t = np.asarray(run.t)
         omega = np.asarray(run.signals.omega)
         nu_hat = np.asarray(run.signals.nu_hat)
@@ -157,7 +174,7 @@ def figure_velocities(result):
 
 def figure_power(result):
     """Fig. 17: |P| per thruster (per case), total |P| and cumulative energy (overlaid)."""
-    plt = _plt()
+    plt = pyplot()
     cases = _cases(result)
     fig = plt.figure(figsize=(6.5 * len(cases), 9))
     grid = fig.add_gridspec(3, len(cases))
@@ -165,7 +182,7 @@ def figure_power(result):
     total_ax = fig.add_subplot(grid[1, :])
     energy_ax = fig.add_subplot(grid[2, :], sharex=total_ax)
     for ax, case in zip(top, cases, strict=True):
-        run = result.runs[case]
+        run = _runs(result)[case]
         t = np.asarray(run.t)
         power = np.abs(np.asarray(run.signals.power)) / 1e3
         for i in range(power.shape[1]):
@@ -219,7 +236,7 @@ def case_differences(result) -> dict[str, np.ndarray]:
 
 def figure_differences(result):
     """Fig. 18: loaded − unloaded of the crane joints, N, E, ψ and φ."""
-    plt = _plt()
+    plt = pyplot()
     d = case_differences(result)
     t = d["t"]
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
@@ -262,11 +279,11 @@ def roll_amplitude_spectrum(t, roll, window):
 
 def figure_roll_spectrum(result):
     """Fig. 19: roll amplitude spectrum [deg] per case over its summary window."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 5))
     top = 0.0
     for case in _cases(result):
-        run = result.runs[case]
+        run = _runs(result)[case]
         window = result.summary.get(case, {}).get("window_s") or [run.t[0], run.t[-1]]
         f, a = roll_amplitude_spectrum(run.t, np.rad2deg(np.asarray(run.state.q)[:, 3]), window)
         if f.size:
@@ -289,7 +306,7 @@ def _window_label(case, window):
 
 def figure_tension(result):
     """Fig. 20: loaded-case wire tension, top element with |tip force|, and all elements."""
-    plt = _plt()
+    plt = pyplot()
     run = result.runs["loaded"]
     t = np.asarray(run.t)
     tension = np.asarray(run.signals.tension) / 1e3
@@ -334,7 +351,7 @@ def figure_wire_shape(result, window=WIRE_WINDOW, snapshots: int = WIRE_SNAPSHOT
     3-D view with D down, and the N-D and E-D projections; node 0 is the crane tip, the
     last node carries the payload.
     """
-    plt = _plt()
+    plt = pyplot()
     run = result.runs["loaded"]
     t = np.asarray(run.t)
     lo, hi = wire_window(t, window)

@@ -5,21 +5,20 @@ Each returns the `ClosedLoopRun` and a summary dict (SI units, degrees where the
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .analysis import band_power, station_keeping_summary, step_metrics, wrap
-from .closed_loop import default_dp_controller, simulate_dp
-from .control.reference_filter import case_study_schedule
-from .hydro.model import Environment
-from .reference import CURRENT, SEA_HS, SEA_TP, reference_sea_state
-from .system import reference_model
-
-
-def reference_environment(seed=0, hs=SEA_HS, tp=SEA_TP, from_deg=0.0) -> Environment:
-    """The reference sea (JONSWAP, waves from `from_deg`) and the 0.2 m/s southward current."""
-    return Environment(reference_sea_state(jax.random.key(seed), hs, tp, from_deg), CURRENT)
+from ..analysis import band_power, station_keeping_summary, step_metrics, wrap
+from ..reference import (
+    SEA_FROM_DEG,
+    SEA_HS,
+    SEA_TP,
+    case_study_schedule,
+    default_dp_controller,
+    reference_environment,
+    reference_model,
+)
+from ..simulate import simulate_dp
 
 
 def observer_wave_ratio(run, dt: float, band=(0.1, 0.3), after: float = 200.0) -> list[float]:
@@ -32,11 +31,12 @@ def observer_wave_ratio(run, dt: float, band=(0.1, 0.3), after: float = 200.0) -
 
 
 def run_station_keeping(
-    duration=1000.0, seed=0, hs=SEA_HS, tp=SEA_TP, from_deg=0.0, progress=False
+    duration=1000.0, seed=0, hs=SEA_HS, tp=SEA_TP, waves_from_deg=SEA_FROM_DEG, progress=False
 ):
-    """The reference vessel (crane, no load) holding N = 0, E = 0, ψ = −25°."""
+    """The reference vessel (crane, no load) holding N = 0, E = 0, ψ = −25°, in a JONSWAP
+    sea (hs [m], tp [s], waves from `waves_from_deg`, compass) and the reference current."""
     model = reference_model()
-    env = reference_environment(seed, hs, tp, from_deg)
+    env = reference_environment(seed, hs, tp, waves_from_deg)
     ctrl = default_dp_controller(tp=tp)
     dt = 0.25
     ts = jnp.arange(0.0, duration + dt / 2, dt)
@@ -46,11 +46,14 @@ def run_station_keeping(
     return run, summary
 
 
-def run_manoeuvre(duration=2500.0, seed=0, progress=False):
-    """The case-study manoeuvre of MODEL.md §13: +80 m N, +20 m E, heading −25° → +25°."""
+def run_manoeuvre(
+    duration=2500.0, seed=0, hs=SEA_HS, tp=SEA_TP, waves_from_deg=SEA_FROM_DEG, progress=False
+):
+    """The case-study manoeuvre of MODEL.md §13: +80 m N, +20 m E, heading −25° → +25°,
+    in the sea state given as for `run_station_keeping`."""
     model = reference_model()
-    env = reference_environment(seed)
-    ctrl = default_dp_controller(schedule=case_study_schedule())
+    env = reference_environment(seed, hs, tp, waves_from_deg)
+    ctrl = default_dp_controller(tp=tp, schedule=case_study_schedule())
     dt = 0.5
     ts = jnp.arange(0.0, duration + dt / 2, dt)
     run = simulate_dp(model, env, ctrl, ts, progress=progress)

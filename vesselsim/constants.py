@@ -1,0 +1,9 @@
+"""Physical constants: the one place they are defined (SI units).
+
+Every default density and gravitational acceleration in vesselsim refers to these; a model
+that needs other values carries them as array leaves (`Hydrodynamics.rho`, `.g`).
+"""
+
+RHO_WATER = 1025.0  # sea water [kg/m³]
+GRAVITY = 9.81  # [m/s²]
+STEEL_DENSITY = 7850.0  # [kg/m³]: the wire and the reference payload

@@ -1,0 +1,274 @@
+"""Gains as design numbers (MODEL.md §10), and the one gains-file format.
+
+Two designs, one file format (`save_design` / `load_design`):
+
+- `Design`: DP and observer, per axis (N, E, ψ): the DP natural frequency, damping ratio
+  and integral ratio of the pole placement (`default_dp_gains`), and the observer's
+  cut-off ratio, K₄ rate and K₃/K₄ ratio (`default_observer_gains`). `apply_design`
+  builds the controller from them (traceable, so jax.grad reaches them); the file is
+  `vesselsim case-study --gains FILE`. The allowed ranges (`design_limits`) are the
+  stability limits: r < 2ζ (Routh–Hurwitz on each decoupled axis), ω_c > ω₀ (the notch)
+  and 0 < K₃/K₄ < ω_c (Fossen & Strand's passivity ordering).
+- `CraneDesign`: per joint (slew, luff, jib), the drive's pole placement ω_n [rad/s], ζ [-]
+  and integral ratio r [-] (`default_crane_gains`: K_p = B_jj ω_n², K_d = 2ζω_n B_jj,
+  K_I = K_p ω_n r, with B_jj the joint's own inertia at the set-point), and the reference
+  model's natural frequency ω_r [rad/s] (eq. 99; its damping stays 1 and its rate limits
+  are the crane's operating limits, not gains). `apply_crane_design` builds the
+  `CraneController` (traceable); the file is `vesselsim case-study --crane-gains FILE`.
+  The allowed ranges are the stability limits of each decoupled joint,
+  B ẍ + K_d ẋ + K_p x + K_I ∫x = 0: all positive and r < 2ζ (Routh–Hurwitz).
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ..multibody import Multibody, mass_matrix
+from ..system import DPController
+from .crane import (
+    DEFAULT_CRANE_INTEGRAL_RATIO,
+    DEFAULT_CRANE_ZETA,
+    IN_LOOP_CRANE_OMEGA_N,
+    CraneController,
+)
+from .dp import DEFAULT_INTEGRAL_RATIO, DEFAULT_OMEGA_N, DEFAULT_ZETA, default_dp_gains
+from .observer import (
+    DEFAULT_CUTOFF_RATIO,
+    DEFAULT_K3_RATIO,
+    DEFAULT_K4_RATE,
+    default_observer_gains,
+)
+from .reference_filter import CRANE_REFERENCE_OMEGA
+
+GAINS_FORMAT = "vesselsim-dp-gains/1"
+DESIGN_FIELDS = {
+    "omega_n": "DP natural frequencies ω_n (N, E, ψ) [rad/s]",
+    "zeta": "DP damping ratios ζ [-]",
+    "integral_ratio": "DP integral ratio r, K_I = K_p ω_n r [-]",
+    "cutoff_ratio": "observer cut-off over wave peak frequency ω_c/ω₀ [-]",
+    "k4_rate": "observer κ₄, K₄ = κ₄ M [1/s²]",
+    "k3_ratio": "observer K₃/K₄ [1/s]",
+}
+CRANE_GAINS_FORMAT = "vesselsim-crane-gains/1"
+CRANE_DESIGN_FIELDS = {
+    "omega_n": "drive natural frequencies ω_n per joint [rad/s]",
+    "zeta": "drive damping ratios ζ per joint [-]",
+    "integral_ratio": "drive integral ratio r, K_I = K_p ω_n r [-]",
+    "reference_omega": "reference-model natural frequencies ω_r per joint [rad/s]",
+}
+
+
+class Design(eqx.Module):
+    """The tunable DP and observer design numbers; each a (3,) array (N, E, ψ)."""
+
+    omega_n: Float[Array, "3"]
+    zeta: Float[Array, "3"]
+    integral_ratio: Float[Array, "3"]
+    cutoff_ratio: Float[Array, "3"]
+    k4_rate: Float[Array, "3"]
+    k3_ratio: Float[Array, "3"]
+
+
+class CraneDesign(eqx.Module):
+    """The tunable crane design numbers; each a (k,) array, one entry per joint."""
+
+    omega_n: Float[Array, " k"]
+    zeta: Float[Array, " k"]
+    integral_ratio: Float[Array, " k"]
+    reference_omega: Float[Array, " k"]
+
+
+def _check_limits(design, fields: dict, limits: dict, size: int, per: str) -> None:
+    """ValueError naming the field, its meaning and its open range if a number is outside."""
+    for name, (low, high) in limits.items():
+        value = np.asarray(getattr(design, name), dtype=float)
+        if value.shape != (size,):
+            raise ValueError(f"{name} must have shape ({size},), one per {per}, got {value.shape}")
+        high = np.broadcast_to(high, (size,))
+        if not (np.all(np.isfinite(value)) and np.all(value > low) and np.all(value < high)):
+            upper = np.array2string(high, precision=4)
+            raise ValueError(
+                f"{name} ({fields[name]}) must lie in ({low:g}, {upper}) per {per}, "
+                f"got {value.tolist()}"
+            )
+
+
+def _write(path, fmt: str, fields: dict, design, header: dict, info) -> pathlib.Path:
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "format": fmt,
+        **header,
+        "units": fields,
+        **{name: np.asarray(getattr(design, name)).tolist() for name in fields},
+        "info": info or {},
+    }
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    return path
+
+
+def _read(path, what: str, fmt: str, fields: dict) -> dict:
+    """The JSON document of a gains file, its format and fields checked."""
+    path = pathlib.Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{what} {path} does not exist") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{what} {path} is not JSON: {err}") from None
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        raise ValueError(f'{what} {path} must have "format": "{fmt}"')
+    missing = [name for name in fields if name not in doc]
+    if missing:
+        raise ValueError(f"{what} {path} lacks {missing}; expected every one of {list(fields)}")
+    return doc
+
+
+# --- DP and observer ------------------------------------------------------------------
+
+
+def default_design() -> Design:
+    """The pole-placement and Fossen-recipe defaults of `default_dp_controller`."""
+
+    def vec(x):
+        return jnp.broadcast_to(jnp.asarray(x, dtype=float), (3,))
+
+    return Design(
+        vec(DEFAULT_OMEGA_N),
+        vec(DEFAULT_ZETA),
+        vec(DEFAULT_INTEGRAL_RATIO),
+        vec(DEFAULT_CUTOFF_RATIO),
+        vec(DEFAULT_K4_RATE),
+        vec(DEFAULT_K3_RATIO),
+    )
+
+
+def check_design(design: Design, tp: float) -> None:
+    """ValueError naming the field if a design number is outside its allowed range."""
+    if not tp > 0:
+        raise ValueError(f"tp must be > 0 s, got {tp}")
+    omega_c = np.asarray(design.cutoff_ratio) * 2.0 * np.pi / tp
+    limits = {
+        "omega_n": (0.0, np.inf),
+        "zeta": (0.0, np.inf),
+        "integral_ratio": (0.0, 2.0 * np.asarray(design.zeta)),
+        "cutoff_ratio": (1.0, np.inf),
+        "k4_rate": (0.0, np.inf),
+        "k3_ratio": (0.0, omega_c),
+    }
+    _check_limits(design, DESIGN_FIELDS, limits, 3, "axis (N, E, ψ)")
+
+
+def apply_design(design: Design, base: DPController) -> DPController:
+    """`base` (e.g. `vesselsim.default_dp_controller(tp)`) with the DP and observer gains
+    of `design`; traceable, so jax.grad reaches the design numbers."""
+    # The 3-DOF model the defaults were designed on; the base observer carries it.
+    mass3, damping3 = base.observer.mass, base.observer.damping
+    dp = default_dp_gains(
+        mass3,
+        damping3,
+        design.omega_n,
+        design.zeta,
+        design.integral_ratio,
+        tau_max=base.dp.tau_max,
+        smooth=base.dp.smooth,
+        anti_windup=base.dp.anti_windup,
+        sharpness=base.dp.sharpness,
+    )
+    observer = default_observer_gains(
+        mass3,
+        damping3,
+        omega0=base.observer.omega0,
+        lam=base.observer.lam,
+        omega_c=design.cutoff_ratio * base.observer.omega0,
+        k4_rate=design.k4_rate,
+        k3_ratio=design.k3_ratio,
+        t_b=base.observer.t_b,
+    )
+    return eqx.tree_at(lambda c: (c.dp, c.observer), base, (dp, observer))
+
+
+def save_gains(design: Design, path, tp: float, info: dict | None = None) -> pathlib.Path:
+    """Write `design` as JSON (units in the file), the format `load_gains` reads."""
+    check_design(design, tp)
+    return _write(path, GAINS_FORMAT, DESIGN_FIELDS, design, {"tp_s": float(tp)}, info)
+
+
+def load_gains(path, tp: float) -> Design:
+    """Read a gains file; ValueError saying what is missing or out of range."""
+    doc = _read(path, "gains file", GAINS_FORMAT, DESIGN_FIELDS)
+    design = Design(*(jnp.asarray(doc[name], dtype=float) for name in DESIGN_FIELDS))
+    check_design(design, tp)
+    return design
+
+
+# --- Crane drives and reference model -------------------------------------------------
+
+
+def default_crane_design(k: int = 3) -> CraneDesign:
+    """The defaults of `default_crane_controller` for k joints."""
+
+    def vec(x):
+        return jnp.full((k,), float(x))
+
+    return CraneDesign(
+        vec(IN_LOOP_CRANE_OMEGA_N),
+        vec(DEFAULT_CRANE_ZETA),
+        vec(DEFAULT_CRANE_INTEGRAL_RATIO),
+        vec(CRANE_REFERENCE_OMEGA),
+    )
+
+
+def check_crane_design(design: CraneDesign, k: int | None = None) -> None:
+    """ValueError naming the field if a design number is outside its allowed range."""
+    k = np.asarray(design.omega_n).shape[0] if k is None else k
+    limits = {
+        "omega_n": (0.0, np.inf),
+        "zeta": (0.0, np.inf),
+        "integral_ratio": (0.0, 2.0 * np.asarray(design.zeta, dtype=float)),
+        "reference_omega": (0.0, np.inf),
+    }
+    _check_limits(design, CRANE_DESIGN_FIELDS, limits, k, "joint")
+
+
+def joint_inertia(mb: Multibody, setpoint) -> Float[Array, " k"]:
+    """B_jj [kg·m²]: the diagonal of the crane block of B at `setpoint` (k,) [rad], vessel
+    at the origin, as `default_crane_gains` places its poles on."""
+    q = jnp.concatenate([jnp.zeros(6), jnp.asarray(setpoint, dtype=float)])
+    return jnp.diag(mass_matrix(mb, q)[6:, 6:])
+
+
+def apply_crane_design(
+    design: CraneDesign, base: CraneController, inertia: Float[Array, " k"]
+) -> CraneController:
+    """`base` with the drive gains and reference frequencies of `design`; `inertia` (k,)
+    [kg·m²] is `joint_inertia(mb, base.setpoint)`. Traceable in `design`."""
+    b_jj = jnp.asarray(inertia, dtype=float)
+    kp = b_jj * design.omega_n**2
+    kd = 2.0 * design.zeta * design.omega_n * b_jj
+    ki = kp * design.omega_n * design.integral_ratio
+    return eqx.tree_at(
+        lambda c: (c.gains.kp, c.gains.kd, c.gains.ki, c.reference.omega),
+        base,
+        (kp, kd, ki, design.reference_omega),
+    )
+
+
+def save_crane_gains(design: CraneDesign, path, info: dict | None = None) -> pathlib.Path:
+    """Write `design` as JSON (units in the file), the format `load_crane_gains` reads."""
+    check_crane_design(design)
+    return _write(path, CRANE_GAINS_FORMAT, CRANE_DESIGN_FIELDS, design, {}, info)
+
+
+def load_crane_gains(path, k: int = 3) -> CraneDesign:
+    """Read a crane gains file; ValueError saying what is missing or out of range."""
+    doc = _read(path, "crane gains file", CRANE_GAINS_FORMAT, CRANE_DESIGN_FIELDS)
+    design = CraneDesign(*(jnp.asarray(doc[name], dtype=float) for name in CRANE_DESIGN_FIELDS))
+    check_crane_design(design, k)
+    return design

@@ -1,0 +1,273 @@
+"""The port step of the right-hand side: every port's kinematics once, every Jᵀ F in one place.
+
+In the bond-graph picture of MODEL.md §2–4 the rigid multibody IC-field (vessel + crane,
+state q and p) is the one element every subsystem connects to. A subsystem sees a port
+velocity ν_P = J_P(q) ω and returns a port force F_P, which enters ṗ as J_Pᵀ F_P. After
+MuJoCo MJX's `forward.py`, one evaluation of the model is a pipeline:
+
+1. `kinematics` — ω = B(q)⁻¹ p, the link frames, B(q), f_p(q, ω) and every port's
+   position, velocity and Jacobian, computed **once** into a `Kinematics` pytree;
+2. each subsystem reads its port of that pytree and returns its port force (`Forces`);
+3. `quasi_forces` maps every port force to its quasi-force J_Pᵀ F_P (named, so a user can
+   ask what each subsystem did), and `total` sums them.
+
+Ports of the reference model: the vessel origin (hydrostatics, hydrodynamics, waves and
+drift: J = [I₆ 0]), every body's CG (gravity), each thruster's point on the hull, the
+crane tip on the last link (the wire), and the crane joints (drive torques: J = [0 I_k]).
+
+Frames: positions of ports in NED [m]; body-axes velocities and forces in the vessel's
+body axes; the tip's velocity also in NED (the wire works in NED). Shapes: n = 6 + k.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .kinematics import alpha_transpose, beta, rotation, skew
+from .multibody import (
+    Multibody,
+    cg_jacobians,
+    link_frames,
+    mass_matrix,
+    point_in_frames,
+    point_jacobian_in_frames,
+)
+
+
+class Port(eqx.Module):
+    """A point fixed on a body, or a batch of them (leading axis m).
+
+    position: (…, 3) inertial position, NED [m].
+    velocity: (…, 3) inertial velocity of the point in vessel body axes [m/s].
+    jacobian: (…, 6, n) J_P: `jacobian @ ω` = [velocity; angular velocity of the body],
+        body axes.
+    """
+
+    position: Float[Array, "... 3"]
+    velocity: Float[Array, "... 3"]
+    jacobian: Float[Array, "... 6 n"]
+
+
+class Kinematics(eqx.Module):
+    """Everything the subsystems read, computed once per evaluation (`kinematics`).
+
+    q, omega: (n,) coordinates [m, rad] and quasi-velocities [m/s, rad/s] (ω = B⁻¹ p).
+    rotation: (3, 3) R(Θ), vessel body axes → NED.
+    inertia: (n, n) B(q) + B_A, the IC-field inertia [kg, kg·m²].
+    momentum_rate: (n,) f_p(q, ω) of that inertia (MODEL.md §4), or None where not asked.
+    cg: (k + 1, 6, n) CG port Jacobians, vessel first (gravity).
+    tip: the crane-tip `Port` (None without a crane), with `tip_velocity_ned` (3,) [m/s].
+    thrusters: a `Port` batch (m, …) at the thruster points on the hull, or None.
+    inertia_tangent: the linear map q̇ ↦ dB(q)[q̇] (n, n) at q, from the same trace as B:
+        Ḃ and ∂B/∂q for models that need them (the crane drives), with no second pass
+        over the link frames. None where f_p was not asked for.
+    """
+
+    q: Float[Array, " n"]
+    omega: Float[Array, " n"]
+    rotation: Float[Array, "3 3"]
+    inertia: Float[Array, "n n"]
+    momentum_rate: Float[Array, " n"] | None
+    cg: Float[Array, "b 6 n"]
+    tip: Port | None
+    tip_velocity_ned: Float[Array, "3"] | None
+    thrusters: Port | None
+    inertia_tangent: object | None
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[0]
+
+
+def _inertia_and_geometry(mb: Multibody, added_mass, q):
+    """(B(q) + B_A, (link frames, CG Jacobians)): the one function of q that walks the chain."""
+    frames = link_frames(mb, q)
+    jacobians = cg_jacobians(mb, q, frames)
+    return mass_matrix(mb, q, frames, jacobians) + added_mass, (frames, jnp.stack(jacobians))
+
+
+def kinematics(
+    mb: Multibody,
+    added_mass: Float[Array, "n n"],
+    q: Float[Array, " n"],
+    p: Float[Array, " n"],
+    *,
+    tip: Float[Array, "3"] | None = None,
+    thruster_points: Float[Array, "m 3"] | None = None,
+    momentum_rate: bool = True,
+) -> Kinematics:
+    """The port step at (q, p): ω, frames, B, f_p and every port, once.
+
+    tip: (3,) the crane tip in the last link's frame [m] (None: no tip port).
+    thruster_points: (m, 3) thruster positions on the hull, vessel body frame [m].
+    momentum_rate (static): also f_p and the tangent of B (the explicit right-hand side
+        needs them; the stiff wire part of an IMEX split needs only ω and the tip).
+
+    f_p = d(βᵀ)/dt α p + βᵀ ∂L/∂q with L(q') = ½ w(q')ᵀ B(q') w(q'), w(q') = α(q')ᵀ q̇ and
+    q̇ = β ω held fixed (MODEL.md §4): ∂L/∂q = (∂w/∂q)ᵀ B ω + ½ ∂(ωᵀ B ω)/∂q|_ω, whose
+    second term is the transpose of B's tangent map applied to ½ ω ωᵀ. B and its tangent
+    come from one linearisation, so the chain is walked once.
+    """
+    if momentum_rate:
+        inertia, tangent, (frames, jac_cg) = jax.linearize(
+            lambda qq: _inertia_and_geometry(mb, added_mass, qq), q, has_aux=True
+        )
+    else:
+        inertia, (frames, jac_cg) = _inertia_and_geometry(mb, added_mass, q)
+        tangent = None
+    omega = jnp.linalg.solve(inertia, p)
+    rot = rotation(q[3:6])
+
+    f_p = None
+    if momentum_rate:
+        p_omega = inertia @ omega
+        beta_q = beta(q)
+        qdot = beta_q @ omega
+        p_conj = alpha_transpose(q).T @ p_omega  # momentum conjugate to q
+        _, dbeta_t = jax.jvp(lambda qq: beta(qq).T @ p_conj, (q,), (qdot,))
+        _, w_vjp = jax.vjp(lambda qq: alpha_transpose(qq) @ qdot, q)
+        (dB_t,) = jax.linear_transpose(tangent, q)(0.5 * jnp.outer(omega, omega))
+        f_p = dbeta_t + beta_q.T @ (w_vjp(p_omega)[0] + dB_t)
+
+    tip_port, tip_vel_n = None, None
+    if tip is not None:
+        body = mb.n_joints
+        r = point_in_frames(mb, frames, body, tip)
+        jac = point_jacobian_in_frames(mb, frames, body, r)
+        vel = jac[0:3] @ omega
+        tip_port = Port(q[0:3] + rot @ r, vel, jac)
+        tip_vel_n = rot @ vel
+
+    thrusters = None
+    if thruster_points is not None:
+        thrusters = vessel_points(q, omega, rot, thruster_points)
+
+    return Kinematics(
+        q=q,
+        omega=omega,
+        rotation=rot,
+        inertia=inertia,
+        momentum_rate=f_p,
+        cg=jac_cg,
+        tip=tip_port,
+        tip_velocity_ned=tip_vel_n,
+        thrusters=thrusters,
+        inertia_tangent=tangent,
+    )
+
+
+def vessel_points(q, omega, rot, points: Float[Array, "m 3"]) -> Port:
+    """Ports at `points` (m, 3) fixed on the hull (vessel body frame [m]): J = [I −[r]× 0]."""
+    n = q.shape[0]
+    points = jnp.asarray(points, dtype=float)
+
+    def one(r):
+        lin = jnp.concatenate([jnp.eye(3), -skew(r), jnp.zeros((3, n - 6))], axis=1)
+        ang = jnp.concatenate([jnp.zeros((3, 3)), jnp.eye(3), jnp.zeros((3, n - 6))], axis=1)
+        return jnp.concatenate([lin, ang], axis=0)
+
+    jac = jax.vmap(one)(points)
+    vel = jnp.einsum("mij,j->mi", jac[:, 0:3], omega)
+    return Port(q[None, 0:3] + points @ rot.T, vel, jac)
+
+
+class Forces(eqx.Module):
+    """Every subsystem's port force of one evaluation (before Jᵀ), named.
+
+    gravity: (k + 1, 3) weight of each body at its CG, body axes [N].
+    restoring: (6,) buoyancy at the vessel origin port, body axes [N, N·m].
+    hydrodynamics: (6,) damping with current and the added-mass current correction.
+    waves: (6,) first-order wave excitation.
+    drift: (6,) second-order wave drift.
+    thrusters: (m, 3) thrust at each thruster port, body axes [N].
+    wire: (3,) the wire's force on the crane tip, NED [N] (zero without a wire).
+    wire_feedforward: () share of the tip load's joint rows cancelled by the drives'
+        load feed-forward (MODEL.md §10 note; 0 without a crane controller).
+    drives: (k,) crane drive torques on the joint port [N·m or N].
+    """
+
+    gravity: Float[Array, "b 3"]
+    restoring: Float[Array, "6"]
+    hydrodynamics: Float[Array, "6"]
+    waves: Float[Array, "6"]
+    drift: Float[Array, "6"]
+    thrusters: Float[Array, "m 3"]
+    wire: Float[Array, "3"]
+    wire_feedforward: Float[Array, ""]
+    drives: Float[Array, " k"]
+
+
+class QuasiForces(eqx.Module):
+    """J_Pᵀ F_P of each subsystem (n,) each: what every subsystem did to ṗ (same names
+    as `Forces`; `wire` already net of the drives' load feed-forward)."""
+
+    gravity: Float[Array, " n"]
+    restoring: Float[Array, " n"]
+    hydrodynamics: Float[Array, " n"]
+    waves: Float[Array, " n"]
+    drift: Float[Array, " n"]
+    thrusters: Float[Array, " n"]
+    wire: Float[Array, " n"]
+    drives: Float[Array, " n"]
+
+    def total(self) -> Float[Array, " n"]:
+        """Σ of every contribution (n,), in a fixed order."""
+        return (
+            self.gravity
+            + self.restoring
+            + self.hydrodynamics
+            + self.waves
+            + self.drift
+            + self.thrusters
+            + self.wire
+            + self.drives
+        )
+
+
+def vessel_wrench(n: int, wrench: Float[Array, "6"]) -> Float[Array, " n"]:
+    """J_Pᵀ of the vessel-origin port (J = [I₆ 0]): the wrench padded with zero joint rows."""
+    return jnp.concatenate([wrench, jnp.zeros(n - 6)])
+
+
+def point_forces(port: Port, force: Float[Array, "... 3"]) -> Float[Array, " n"]:
+    """Σ J_Pᵀ [F; 0] over a `Port` (batch) for body-axes forces F (…, 3) [N]."""
+    jac = port.jacobian[..., 0:3, :]
+    return jnp.einsum("...in,...i->n", jac, force)
+
+
+def tip_quasi_force(kin: Kinematics, force_ned: Float[Array, "3"], feedforward=0.0):
+    """J_tipᵀ [Rᵀ F; 0] (n,) of an inertial force F [N] on the crane tip, with the share
+    `feedforward` of its joint rows cancelled by the drives' load feed-forward."""
+    tau = kin.tip.jacobian[0:3].T @ (kin.rotation.T @ force_ned)
+    return tau.at[6:].multiply(1.0 - feedforward)
+
+
+def quasi_forces(kin: Kinematics, forces: Forces) -> QuasiForces:
+    """Every port force to its quasi-force J_Pᵀ F_P: the one place Jᵀ is applied."""
+    n = kin.n
+    wire = jnp.zeros(n)
+    if kin.tip is not None:
+        wire = tip_quasi_force(kin, forces.wire, forces.wire_feedforward)
+    thrusters = jnp.zeros(n)
+    if kin.thrusters is not None:
+        thrusters = point_forces(kin.thrusters, forces.thrusters)
+    return QuasiForces(
+        gravity=jnp.einsum("bin,bi->n", kin.cg[:, 0:3, :], forces.gravity),
+        restoring=vessel_wrench(n, forces.restoring),
+        hydrodynamics=vessel_wrench(n, forces.hydrodynamics),
+        waves=vessel_wrench(n, forces.waves),
+        drift=vessel_wrench(n, forces.drift),
+        thrusters=thrusters,
+        wire=wire,
+        drives=jnp.concatenate([jnp.zeros(6), forces.drives]),
+    )
+
+
+def weights(mb: Multibody, kin: Kinematics, g) -> Float[Array, "b 3"]:
+    """The weight m_i g of every body (k + 1, 3) at its CG, in vessel body axes [N]."""
+    down_b = kin.rotation.T @ jnp.array([0.0, 0.0, 1.0])
+    masses = jnp.stack([mb.body(i).mass for i in range(mb.n_joints + 1)])
+    return masses[:, None] * g * down_b[None, :]
