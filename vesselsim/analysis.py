@@ -39,10 +39,13 @@ def step_metrics(t, x, target, start_time: float, tolerance: float):
     """Overshoot past `target` (in the step's direction) and the settling time.
 
     Settling time: from `start_time`, when |x − target| last enters `tolerance` for good.
+    Both are NaN for a step the run does not reach (no sample from `start_time` on).
     """
     t, x = np.asarray(t), np.asarray(x)
     after = t >= start_time
     t, x = t[after], x[after]
+    if t.size == 0:
+        return float("nan"), float("nan")
     direction = np.sign(target - x[0]) or 1.0
     overshoot = max(0.0, float(np.max(direction * (x - target))))
     outside = np.nonzero(np.abs(x - target) > tolerance)[0]
@@ -55,11 +58,19 @@ def step_metrics(t, x, target, start_time: float, tolerance: float):
     return overshoot, settling
 
 
+def settled(t, after: float) -> np.ndarray:
+    """Mask of the samples of `t` [s] from `after` on, or of the second half of a run
+    shorter than 2 × `after` (a short run still gets statistics, over its later half)."""
+    t = np.asarray(t)
+    return t >= min(after, t[0] + 0.5 * (t[-1] - t[0]))
+
+
 def station_keeping_summary(run, start, after: float = 200.0) -> dict:
-    """RMS and maximum N, E [m] and yaw [deg] errors of the true pose after `after` s."""
+    """RMS and maximum N, E [m] and yaw [deg] errors of the true pose after `after` s
+    (see `settled`)."""
     t = np.asarray(run.t)
     q = np.asarray(run.state.q)
-    keep = t >= after
+    keep = settled(t, after)
     err = q[keep][:, [0, 1, 5]] - np.asarray(start)
     err[:, 2] = wrap(err[:, 2])
     energy = float(np.asarray(run.state.energy)[-1])

@@ -8,7 +8,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ..analysis import band_power, station_keeping_summary, step_metrics, wrap
+from ..analysis import band_power, settled, station_keeping_summary, step_metrics, wrap
 from ..reference import (
     SEA_FROM_DEG,
     SEA_HS,
@@ -23,8 +23,7 @@ from ..simulate import simulate_dp
 
 def observer_wave_ratio(run, dt: float, band=(0.1, 0.3), after: float = 200.0) -> list[float]:
     """Wave-band power of the estimate η̂ over that of the measurement y, for N, E, ψ."""
-    t = np.asarray(run.t)
-    keep = t >= after
+    keep = settled(run.t, after)
     y = np.asarray(run.signals.measurement)[keep]
     eta = np.asarray(run.signals.eta_hat)[keep]
     return [band_power(eta[:, i], dt, band) / band_power(y[:, i], dt, band) for i in range(3)]
