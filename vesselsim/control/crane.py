@@ -35,8 +35,8 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import _validation as check
 from ..constants import GRAVITY
-from ..multibody import Multibody, gravity_quasi_force, mass_matrix, momentum_rate
-from ..ports import Kinematics
+from ..multibody import Multibody, mass_matrix
+from ..ports import Kinematics, kinematics
 from .reference_filter import (
     ReferenceFilterParams,
     ReferenceOutput,
@@ -89,18 +89,9 @@ def crane_dynamics(
     """
     q_c = _check_joint_vector(mb, "q_c", q_c)
     omega_c = _check_joint_vector(mb, "omega_c", omega_c)
-    q = _vessel_fixed(mb, q_c)
-    omega = _vessel_fixed(mb, omega_c)
-
-    def inertia(qq):
-        return mass_matrix(mb, qq)
-
-    # At zero vessel pose and velocity β = I, so q̇ = ω.
-    b_full, b_dot = jax.jvp(inertia, (q,), (omega,))
-    f_p = momentum_rate(inertia, q, omega)
-    coriolis = (b_dot @ omega - f_p)[6:]
-    gravity = -gravity_quasi_force(mb, q, g)[6:]
-    return b_full[6:, 6:], coriolis, gravity
+    # The port step at the vessel-fixed pose; ω_c is passed as given, so p is not needed.
+    kin = kinematics(mb, jnp.zeros((mb.n, mb.n)), _vessel_fixed(mb, q_c), jnp.zeros(mb.n))
+    return crane_dynamics_from_kinematics(mb, kin, g, omega_c)
 
 
 def crane_acceleration(mb: Multibody, q_c, omega_c, tau_c, g=GRAVITY) -> Float[Array, " k"]:
@@ -303,9 +294,10 @@ def crane_errors(q_c: ArrayLike, omega_c: ArrayLike, ref: ReferenceOutput) -> tu
 
 
 def crane_dynamics_from_kinematics(
-    mb: Multibody, kin: Kinematics, g=GRAVITY
+    mb: Multibody, kin: Kinematics, g=GRAVITY, omega_c=None
 ) -> tuple[Float[Array, "k k"], Float[Array, " k"], Float[Array, " k"]]:
-    """`crane_dynamics` at the plant's own joint angles and rates, from the port step.
+    """`crane_dynamics` at the plant's own joint angles and rates (or the joint rates
+    `omega_c` (k,) given), from the port step.
 
     In vessel body axes B(q) depends on the joint coordinates alone, so the vessel-fixed
     model of eq. 100–109 shares the plant's link frames, CG Jacobians and B: B_c is B's
@@ -313,7 +305,8 @@ def crane_dynamics_from_kinematics(
     (at the upright pose β = I and f_p's joint rows are ½ ∂(ω̃ᵀ B ω̃)/∂q_c), and g_c the
     joint rows of the weights' quasi-force on an upright vessel. No second walk of the chain.
     """
-    omega_v = jnp.concatenate([jnp.zeros(6), kin.omega[6:]])
+    omega_c = kin.omega[6:] if omega_c is None else omega_c
+    omega_v = jnp.concatenate([jnp.zeros(6), omega_c])
     b_dot_omega = kin.inertia_tangent(omega_v) @ omega_v
     (half_grad,) = jax.linear_transpose(kin.inertia_tangent, kin.q)(
         0.5 * jnp.outer(omega_v, omega_v)
