@@ -319,11 +319,14 @@ def solve_closed_loop(
     atol: float = 1e-6,
     dt: float | None = None,
     max_steps: int = 2_000_000,
+    adjoint: diffrax.AbstractAdjoint | None = None,
 ) -> ClosedLoopRun:
     """Pure, jittable, differentiable closed-loop solve saving at `ts` [s].
 
     solver: default `default_solver(model, rtol)`; an IMEX solver gets the split
     (`closed_loop_terms`). dt: a fixed step [s] instead of the adaptive PID controller.
+    adjoint: how diffrax differentiates the solve (default
+    `diffrax.RecursiveCheckpointAdjoint()`).
     """
     solver = default_solver(model, rtol) if solver is None else solver
     controller = (
@@ -342,6 +345,7 @@ def solve_closed_loop(
         stepsize_controller=controller,
         max_steps=max_steps,
         throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
     signals = jax.vmap(lambda t, s: closed_loop_rhs(t, s, loop)[1])(sol.ts, sol.ys)
     return ClosedLoopRun(sol.ts, sol.ys, signals, sol.stats["num_steps"], sol.result)

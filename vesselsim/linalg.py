@@ -1,0 +1,89 @@
+"""Small dense solves in plain jnp, with no LAPACK call.
+
+Why not `jnp.linalg`: inside a vmapped solve on CPU, jaxlib 0.10.x runs batched LAPACK
+kernels (LU, `eigh`) in parallel over XLA's intra-op thread pool and waits inside that
+pool, which can deadlock the runtime when every pool thread waits (see
+`tests/test_cpu_stress.py`). The matrices of the hot loop are tiny (3×3 blocks, the
+n × n inertia with n = 6 + k), so closed forms and an unrolled Cholesky cost a few
+microseconds and run anywhere, batched or not.
+
+Shapes are static; loops over them unroll at trace time.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+def det3(a: Float[Array, "... 3 3"]) -> Float[Array, "..."]:
+    """Determinant of 3×3 matrices (leading axes batch)."""
+    return (
+        a[..., 0, 0] * (a[..., 1, 1] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 1])
+        - a[..., 0, 1] * (a[..., 1, 0] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 0])
+        + a[..., 0, 2] * (a[..., 1, 0] * a[..., 2, 1] - a[..., 1, 1] * a[..., 2, 0])
+    )
+
+
+def inv3(a: Float[Array, "... 3 3"]) -> Float[Array, "... 3 3"]:
+    """Inverse of 3×3 matrices by cofactors: adj(A) / det(A) (leading axes batch).
+
+    Exact in exact arithmetic; for the well-conditioned blocks it is used on (allocation
+    Gram matrices, implicit-stage blocks I + h·(…)) its rounding is that of an LU.
+    """
+    c00 = a[..., 1, 1] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 1]
+    c01 = a[..., 1, 2] * a[..., 2, 0] - a[..., 1, 0] * a[..., 2, 2]
+    c02 = a[..., 1, 0] * a[..., 2, 1] - a[..., 1, 1] * a[..., 2, 0]
+    c10 = a[..., 0, 2] * a[..., 2, 1] - a[..., 0, 1] * a[..., 2, 2]
+    c11 = a[..., 0, 0] * a[..., 2, 2] - a[..., 0, 2] * a[..., 2, 0]
+    c12 = a[..., 0, 1] * a[..., 2, 0] - a[..., 0, 0] * a[..., 2, 1]
+    c20 = a[..., 0, 1] * a[..., 1, 2] - a[..., 0, 2] * a[..., 1, 1]
+    c21 = a[..., 0, 2] * a[..., 1, 0] - a[..., 0, 0] * a[..., 1, 2]
+    c22 = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
+    det = a[..., 0, 0] * c00 + a[..., 0, 1] * c01 + a[..., 0, 2] * c02
+    adj = jnp.stack(
+        [
+            jnp.stack([c00, c10, c20], axis=-1),
+            jnp.stack([c01, c11, c21], axis=-1),
+            jnp.stack([c02, c12, c22], axis=-1),
+        ],
+        axis=-2,
+    )
+    return adj / det[..., None, None]
+
+
+def solve3(a: Float[Array, "3 3"], b: Float[Array, "3 ..."]) -> Float[Array, "3 ..."]:
+    """x with A x = b for a 3×3 A (b a vector (3,) or a matrix (3, r))."""
+    return inv3(a) @ b
+
+
+def cholesky(a: Float[Array, "n n"]) -> Float[Array, "n n"]:
+    """Lower-triangular L with A = L Lᵀ for a symmetric positive definite A (unrolled).
+
+    One row at a time, so the trace has n steps of vector work rather than n² scalars.
+    """
+    n = a.shape[0]
+    lower = jnp.zeros_like(a)
+    for j in range(n):
+        row = lower[j, :j]
+        d = jnp.sqrt(a[j, j] - row @ row)
+        col = (a[j + 1 :, j] - lower[j + 1 :, :j] @ row) / d
+        lower = lower.at[j, j].set(d).at[j + 1 :, j].set(col)
+    return lower
+
+
+def cholesky_solve(lower: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[Array, " n"]:
+    """x with L Lᵀ x = b, from the factor of `cholesky` (forward, then back substitution)."""
+    n = lower.shape[0]
+    y = jnp.zeros_like(b)
+    for i in range(n):
+        y = y.at[i].set((b[i] - lower[i, :i] @ y[:i]) / lower[i, i])
+    x = jnp.zeros_like(b)
+    for i in reversed(range(n)):
+        x = x.at[i].set((y[i] - lower[i + 1 :, i] @ x[i + 1 :]) / lower[i, i])
+    return x
+
+
+def spd_solve(a: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[Array, " n"]:
+    """x with A x = b for a small symmetric positive definite A (the inertia B(q))."""
+    return cholesky_solve(cholesky(a), b)
