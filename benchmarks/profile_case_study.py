@@ -1,13 +1,15 @@
-"""Where the time of the case study goes: the cost of each piece of one IMEX step.
+"""Where the time of one step of the loaded case study goes (the default `WireIMEX` solver).
 
-One KenCarp4 step evaluates the explicit part (waves, drift, hydrodynamics, thrusters,
-every controller, the wire's drag and buoyancy) at its 7 stages, the stiff part (wire
-elements and the tip force) in every Newton/chord iteration of 6 implicit stages, and its
-Jacobian (94 × 94, forward mode) once per step. This script times each, jitted, on the
-loaded model at the case study's initial state, and the same explicit part in calm water
-(no wave panels) to isolate the wave excitation.
+One KenCarp4 step of `vesselsim.solver.WireIMEX` evaluates the explicit part of the model
+at its 6 stages and solves 5 implicit stages; each implicit stage builds its port coupling
+(B(q) by CRBA, its Cholesky factor, the tip, joint and thruster port maps), the DP command,
+the block-tridiagonal matrix of the wire and ports and the thrusters' 3 × 3 blocks, and
+runs its chord iterations. This script advances the loaded case study to t = 30 s, then
+times each piece called 200 times inside a compiled `fori_loop` (as the solver calls it;
+best of 5), one whole solver step the same way, and a 100 s solve (steps, wall time), and
+prints the cost per step of each part and the remainder: the solver's own overhead.
 
-Run: python benchmarks/profile_case_study.py
+Run: python benchmarks/profile_case_study.py   (pin it with `taskset -c N` for timings)
 """
 
 from __future__ import annotations
@@ -15,13 +17,14 @@ from __future__ import annotations
 import platform
 import time
 
+import diffrax
 import jax
 import jax.flatten_util
-import numpy as np
+import jax.numpy as jnp
 
 import vesselsim  # noqa: F401  (float64)
+from vesselsim import solver as imex
 from vesselsim.control.crane import default_crane_controller
-from vesselsim.hydro.model import Environment
 from vesselsim.reference import (
     case_study_initial,
     case_study_schedule,
@@ -29,66 +32,100 @@ from vesselsim.reference import (
     reference_environment,
     reference_model,
 )
-from vesselsim.simulate import canonical
+from vesselsim.simulate import canonical, default_solver, solve_closed_loop
 from vesselsim.system import (
     ClosedLoop,
     closed_loop_explicit_field,
-    closed_loop_stiff_field,
+    dp_command,
     initial_closed_loop_state,
+    joint_damping,
 )
 
+REPEATS = 200
 
-def per_call(fn, x, repeats=200) -> float:
-    """Median wall time of one call [µs] (after compiling)."""
-    fn = jax.jit(fn)
-    jax.block_until_ready(fn(x))
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn(x))
-        times.append(time.perf_counter() - start)
-    return float(np.median(times)) * 1e6
+
+def in_loop(fn, flat, unravel, repeats=REPEATS) -> float:
+    """Best of 5 mean cost [µs] of fn(state) called `repeats` times in a compiled loop."""
+
+    def body(i, acc):
+        out = fn(unravel(flat + 1e-12 * i))
+        return acc + sum(jnp.sum(x) for x in jax.tree_util.tree_leaves(out))
+
+    run = jax.jit(lambda: jax.lax.fori_loop(0, repeats, body, 0.0))
+    run().block_until_ready()
+    best = float("inf")
+    for _ in range(5):
+        tick = time.perf_counter()
+        run().block_until_ready()
+        best = min(best, time.perf_counter() - tick)
+    return best / repeats * 1e6
 
 
 def main():
     model = reference_model(wire=True)
     ctrl = default_dp_controller(schedule=case_study_schedule(), start=case_study_initial())
-    q0 = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
-    crane = default_crane_controller(model.multibody, q0[6:])
+    q_unloaded = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
+    crane = default_crane_controller(model.multibody, q_unloaded[6:])
     state = initial_closed_loop_state(model, ctrl, None, crane)
     env = reference_environment(0)
-    (model, env, ctrl, crane, state) = canonical((model, env, ctrl, crane, state))
-    flat, unravel = jax.flatten_util.ravel_pytree(state)
+    model, env, ctrl, crane, state = canonical((model, env, ctrl, crane, state))
+    loop = ClosedLoop(model, env, ctrl, crane)
+    solver = default_solver(model).with_tolerances(1e-4, 1e-4)
 
-    def explicit(environment):
-        args = ClosedLoop(model, environment, ctrl, crane)
-        return lambda y: jax.flatten_util.ravel_pytree(
-            closed_loop_explicit_field(10.0, unravel(y), args)
-        )[0]
-
-    def stiff(y):
-        args = ClosedLoop(model, env, ctrl, crane)
-        return jax.flatten_util.ravel_pytree(closed_loop_stiff_field(10.0, unravel(y), args))[0]
-
-    print(
-        f"JAX {jax.__version__}, {platform.processor() or platform.machine()}, "
-        f"{jax.default_backend()}, float64; state size {flat.shape[0]}"
+    run = jax.jit(
+        lambda s, ts: solve_closed_loop(model, env, ctrl, s, ts, crane, rtol=1e-4, atol=1e-4)
     )
-    rows = {
-        "explicit part, reference sea": per_call(explicit(env), flat),
-        "explicit part, calm water": per_call(explicit(Environment(current=env.current)), flat),
-        "stiff part (wire + tip force)": per_call(stiff, flat),
-        "stiff Jacobian (jacfwd)": per_call(jax.jacfwd(stiff), flat),
+    warm = run(state, jnp.linspace(0.0, 30.0, 61))
+    state = jax.tree_util.tree_map(lambda x: x[-1], warm.state)
+    flat, unravel = jax.flatten_util.ravel_pytree(state)
+    ts = jnp.linspace(30.0, 130.0, 201)
+    jax.block_until_ready(run(state, ts))
+    tick = time.perf_counter()
+    sol = jax.block_until_ready(run(state, ts))
+    solve_wall = time.perf_counter() - tick
+    steps = int(sol.num_steps)
+
+    damping = joint_damping(crane, model.multibody.n_joints)
+    hg = 0.25 * 0.15  # γ h at a typical step
+
+    def implicit_stage(y):
+        coupling = imex.port_coupling(loop, y.q)
+        command = dp_command(loop, 30.0, y).thrust
+        return imex._stage_solve(
+            loop, y, coupling, damping, command, y, hg, solver.iterations, solver.scale
+        )
+
+    explicit = in_loop(lambda y: closed_loop_explicit_field(30.0, y, loop), flat, unravel)
+    stage = in_loop(implicit_stage, flat, unravel)
+    step = in_loop(
+        lambda y: solver.step(None, 30.0, 30.15, y, loop, None, False)[0], flat, unravel, 50
+    )
+    tableau = diffrax.KenCarp4.tableau.tableaus[0]
+    stages = len(tableau.c) + 1
+    parts = {
+        f"explicit part × {stages} stages": stages * explicit,
+        # Stage 0 is explicit, but the stage loop computes its solve too and discards it
+        # (one traced stage body keeps the program small).
+        f"implicit stage solve × {stages} ({solver.iterations} chord iterations each)": stages
+        * stage,
     }
-    for name, us in rows.items():
-        print(f"  {name:34s} {us:9.1f} µs")
-    waves = rows["explicit part, reference sea"] - rows["explicit part, calm water"]
-    print(f"  wave excitation + drift share of the explicit part: {waves:.1f} µs")
-    step = 7 * rows["explicit part, reference sea"] + rows["stiff Jacobian (jacfwd)"]
-    iteration = rows["stiff part (wire + tip force)"]
     print(
-        f"  per step, without the iterations: 7 explicit + 1 Jacobian ≈ {step / 1e3:.2f} ms; "
-        f"each chord iteration adds one stiff evaluation ({iteration:.0f} µs)"
+        f"JAX {jax.__version__}, {platform.machine()}, {jax.default_backend()}, float64; "
+        f"state size {flat.shape[0]}; loaded case study at t = 30 s"
+    )
+    print(f"  explicit part, one evaluation         {explicit:8.1f} µs")
+    print(f"  implicit stage, one solve             {stage:8.1f} µs")
+    print(f"  one WireIMEX step (in a loop)         {step:8.1f} µs")
+    print("  per step:")
+    for name, us in parts.items():
+        print(f"    {name:58s} {us:8.1f} µs")
+    rest = step - sum(parts.values())
+    print(f"    {'solver overhead (stage combinations, error norm, rest)':58s} {rest:8.1f} µs")
+    per_step = solve_wall / steps * 1e6
+    print(
+        f"  100 s solve from t = 30 s: {steps} steps, {solve_wall:.2f} s wall, "
+        f"{per_step:.0f} µs per step in diffeqsolve (its loop, step control and saving add "
+        f"{per_step - step:.0f} µs), real-time factor {100.0 / solve_wall:.1f}"
     )
 
 

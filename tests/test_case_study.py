@@ -22,7 +22,7 @@ def two_runs():
     return first, second
 
 
-TIMING = {"wall_time_s", "compile_time_s", "real_time_factor", "steps", "solver"}
+TIMING = {"wall_time_s", "compile_time_s", "stepping_time_s", "real_time_factor", "steps", "solver"}
 
 
 def test_same_seed_gives_identical_summary(two_runs):

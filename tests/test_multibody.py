@@ -1,4 +1,6 @@
-"""B(q) and ω̇ against Pinocchio (CRBA, ABA), plus structure and bad-input checks."""
+"""B(q), f_p, the vessel-fixed crane model and ω̇ against Pinocchio (CRBA, RNEA, ABA) and
+against the previous Jacobian-and-autodiff implementation (`oracles`), plus structure,
+gradient and bad-input checks."""
 
 import jax
 import jax.numpy as jnp
@@ -6,10 +8,25 @@ import numpy as np
 import pytest
 
 import vesselsim as vs
+from vesselsim import multibody
+from vesselsim.constants import GRAVITY
+from vesselsim.control.crane import crane_dynamics
 from vesselsim.kinematics import beta, rotation
 
 from .chains import six_joint_arm, telescopic_crane
-from .oracles import aba, crba, pinocchio_model
+from .oracles import (
+    aba,
+    autodiff_crane_model,
+    autodiff_momentum_rate,
+    crane_crba,
+    crane_gravity,
+    crane_rnea,
+    crba,
+    jacobian_mass_matrix,
+    momentum_rate,
+    pinocchio_crane_model,
+    pinocchio_model,
+)
 
 SUBJECTS = {
     "reference_crane": vs.reference_multibody,
@@ -42,15 +59,34 @@ def rel_err(a, b):
     return np.linalg.norm(np.asarray(a) - b) / np.linalg.norm(b)
 
 
+def random_added_mass(rng, mb):
+    """A diagonal B_A on the vessel block, of the order of the rigid vessel block."""
+    scale = np.diag(np.asarray(vs.mass_matrix(mb, np.zeros(mb.n))))[0:6]
+    return np.diag(np.concatenate([rng.uniform(0.1, 1.0, 6) * scale, np.zeros(mb.n_joints)]))
+
+
+def chain_at(mb, q):
+    return multibody.chain_in_frames(mb, multibody.link_frames(mb, jnp.asarray(q, dtype=float)))
+
+
+@jax.jit
+def recursive_momentum_rate(mb, q, omega, added_mass):
+    return multibody.newton_euler_momentum_rate(chain_at(mb, q), omega, added_mass)
+
+
 @pytest.mark.parametrize("name", SUBJECTS)
 def test_mass_matrix_matches_pinocchio_crba(name):
+    """B(q) by the composite-rigid-body algorithm, against Pinocchio and Σ Jᵀ M J."""
     mb = SUBJECTS[name]()
     model = pinocchio_model(mb)
     rng = np.random.default_rng(1)
     mass_matrix = jax.jit(vs.mass_matrix)
+    reference = jax.jit(jacobian_mass_matrix)
     for _ in range(12):
         q, _ = random_state(rng, mb)
-        assert rel_err(mass_matrix(mb, q), crba(model, q)) <= 1e-9
+        b = mass_matrix(mb, q)
+        assert rel_err(b, crba(model, q)) <= 1e-9
+        assert rel_err(b, reference(mb, q)) <= 1e-12
 
 
 @pytest.mark.parametrize("name", SUBJECTS)
@@ -66,6 +102,106 @@ def test_quasi_acceleration_matches_pinocchio_aba(name):
         # Zero force isolates the velocity-product (Coriolis) terms.
         zero = np.zeros(mb.n)
         assert rel_err(accel(mb, q, omega, zero), aba(model, q, omega, zero)) <= 1e-9
+
+
+@pytest.mark.parametrize("name", SUBJECTS)
+def test_momentum_rate_matches_pinocchio_and_autodiff(name):
+    """The Newton–Euler f_p against Pinocchio (Ḃ ω − nle) and against the autodiff form of
+    MODEL.md §4 on the Jacobian-built B, with and without added mass."""
+    mb = SUBJECTS[name]()
+    model = pinocchio_model(mb)
+    rng = np.random.default_rng(6)
+    reference = jax.jit(autodiff_momentum_rate)
+    zero = np.zeros((mb.n, mb.n))
+    for _ in range(12):
+        q, omega = random_state(rng, mb)
+        f_p = recursive_momentum_rate(mb, q, omega, zero)
+        assert rel_err(f_p, momentum_rate(model, q, omega)) <= 1e-9
+        assert rel_err(f_p, reference(mb, q, omega, zero)) <= 1e-12
+        added = random_added_mass(rng, mb)
+        f_p = recursive_momentum_rate(mb, q, omega, added)
+        assert rel_err(f_p, reference(mb, q, omega, added)) <= 1e-12
+
+
+@pytest.mark.parametrize("name", SUBJECTS)
+def test_crane_model_matches_pinocchio_rnea_and_autodiff(name):
+    """B_c, C_c ω_c and g_c of the vessel-fixed chain: C_c ω_c + g_c is the fixed-base RNEA
+    with gravity (zero joint accelerations), g_c its gravity part, B_c its CRBA."""
+    mb = SUBJECTS[name]()
+    model = pinocchio_crane_model(mb, GRAVITY)
+    rng = np.random.default_rng(7)
+    dynamics = jax.jit(crane_dynamics)
+    reference = jax.jit(autodiff_crane_model)
+    for _ in range(12):
+        _, omega = random_state(rng, mb)
+        q_c = rng.uniform(-np.pi, np.pi, mb.n_joints)
+        b_c, c_omega, g_c = dynamics(mb, q_c, omega[6:], GRAVITY)
+        assert rel_err(b_c, crane_crba(model, q_c)) <= 1e-9
+        assert rel_err(c_omega + g_c, crane_rnea(model, q_c, omega[6:])) <= 1e-9
+        assert rel_err(g_c, crane_gravity(model, q_c)) <= 1e-9
+        c_ref, g_ref = reference(mb, q_c, omega[6:], GRAVITY)
+        assert rel_err(c_omega, c_ref) <= 1e-12
+        assert rel_err(g_c, g_ref) <= 1e-12
+
+
+@pytest.mark.parametrize("name", SUBJECTS)
+def test_chain_point_jacobians_match_point_jacobian(name):
+    """The vectorised port Jacobians of the chain against the per-link loop."""
+    mb = SUBJECTS[name]()
+    rng = np.random.default_rng(8)
+    q, _ = random_state(rng, mb)
+    chain = chain_at(mb, q)
+    bodies = list(range(mb.n_joints + 1))
+    jacobians = multibody.chain_point_jacobians(chain, bodies, chain.cg)
+    offsets = rng.normal(size=(len(bodies), 3))
+    points = [multibody.point_in_vessel_frame(mb, q, i, offsets[i]) for i in bodies]
+    at_points = multibody.chain_point_jacobians(chain, bodies, jnp.stack(points))
+    for i in bodies:
+        np.testing.assert_allclose(
+            chain.cg[i], multibody.point_in_vessel_frame(mb, q, i, mb.body(i).cg), atol=1e-12
+        )
+        expected = vs.point_jacobian(mb, q, i, mb.body(i).cg)
+        np.testing.assert_allclose(jacobians[i], expected, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(multibody.cg_jacobians(mb, q)[i], expected, atol=1e-12)
+        expected = vs.point_jacobian(mb, q, i, offsets[i])
+        np.testing.assert_allclose(at_points[i], expected, rtol=1e-13, atol=1e-12)
+
+
+def test_recursive_derivatives_match_finite_differences():
+    """Forward- and reverse-mode derivatives of B, f_p (with added mass) and the crane model
+    in (q, ω) on the telescopic crane (revolute and prismatic joints): the two modes agree,
+    and along random directions they match central differences."""
+    mb = telescopic_crane()
+    rng = np.random.default_rng(9)
+    q, omega = random_state(rng, mb)
+    added = random_added_mass(rng, mb)
+    x = jnp.concatenate([jnp.asarray(q), jnp.asarray(omega)])
+    n, k = mb.n, mb.n_joints
+
+    def recursive(x):
+        q, omega = x[:n], x[n:]
+        chain = chain_at(mb, q)
+        return jnp.concatenate(
+            [
+                multibody.composite_inertia(chain).ravel(),
+                multibody.newton_euler_momentum_rate(chain, omega, added),
+                *crane_dynamics(mb, q[6:], omega[6:], GRAVITY)[1:],
+            ]
+        )
+
+    jac = np.asarray(jax.jit(jax.jacfwd(recursive))(x))
+    reverse = np.asarray(jax.jit(jax.jacrev(recursive))(x))
+    f = jax.jit(recursive)
+    h = 1e-6
+    blocks = np.cumsum([0, n * n, n, k, k])  # B, f_p, C_c ω_c, g_c
+    for direction in rng.normal(size=(3, 2 * n)):
+        fd = np.asarray(f(x + h * direction) - f(x - h * direction)) / (2 * h)
+        for start, stop in zip(blocks[:-1], blocks[1:], strict=True):
+            part = jac[start:stop]
+            scale = np.abs(part).max()
+            np.testing.assert_allclose(reverse[start:stop], part, atol=1e-12 * scale)
+            along = part @ direction
+            np.testing.assert_allclose(along, fd[start:stop], atol=1e-7 * np.abs(along).max())
 
 
 def test_mass_matrix_is_full_spd_and_depends_only_on_joints():
@@ -94,6 +230,8 @@ def test_bare_vessel_reduces_to_kirchhoff():
         [np.cross(p[0:3], omega[3:6]), np.cross(p[0:3], omega[0:3]) + np.cross(p[3:6], omega[3:6])]
     )
     np.testing.assert_allclose(f_p, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    recursive = multibody.newton_euler_momentum_rate(chain_at(mb, q), jnp.asarray(omega))
+    np.testing.assert_allclose(recursive, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
 
 
 def test_point_kinematics_match_finite_differences():

@@ -9,6 +9,12 @@ import pytest
 
 import vesselsim as vs
 from vesselsim import multibody, ports, system
+from vesselsim.constants import GRAVITY
+from vesselsim.control.crane import (
+    crane_acceleration,
+    crane_dynamics,
+    crane_dynamics_from_kinematics,
+)
 from vesselsim.hydro.model import hull_loads
 from vesselsim.reference import (
     case_study_schedule,
@@ -17,6 +23,11 @@ from vesselsim.reference import (
     reference_environment,
     reference_model,
 )
+
+from .oracles import jacobian_mass_matrix
+
+#: Primitives that lower to LAPACK (or its batched CPU kernels) on CPU.
+LAPACK = {"lu", "lu_pivots_to_permutation", "cholesky", "triangular_solve", "eigh", "qr", "svd"}
 
 
 def _loaded_loop():
@@ -61,9 +72,11 @@ def counted(monkeypatch):
     [
         system.closed_loop_vector_field,
         system.closed_loop_explicit_field,
-        system.closed_loop_stiff_field,
     ],
 )
+# `closed_loop_stiff_field` is the reference form of the IMEX split (the whole field minus
+# the explicit part: two walks by design); the solver's own stiff part walks its ports in
+# `vesselsim.solver.port_coupling`.
 def test_each_evaluation_walks_the_chain_once(counted, field):
     loop, state = _loaded_loop()
     frames, step = counted
@@ -74,24 +87,107 @@ def test_each_evaluation_walks_the_chain_once(counted, field):
 
 
 def test_port_step_matches_the_multibody_functions():
-    """ω, f_p (reverse mode through B(q), multibody.momentum_rate) and the tip port
-    (point_position, point_jacobian) from the one linearised walk of the chain."""
+    """ω, B, f_p (against reverse mode through B(q), multibody.momentum_rate), the CG, tip
+    and thruster ports (point_position, point_jacobian) from the one walk of the chain."""
     model = reference_model(wire=True)
     mb, added = model.multibody, model.added_mass()
+    thrusters = default_dp_controller().thrusters.position
     q = jnp.array([3.0, -2.0, 0.4, 0.05, -0.03, 0.7, 1.2, 0.4, 0.6])
     omega = jnp.array([0.3, -0.2, 0.05, 0.02, -0.01, 0.04, 0.2, -0.1, 0.3])
     p = (vs.mass_matrix(mb, q) + added) @ omega
-    kin = jax.jit(lambda q, p: ports.kinematics(mb, added, q, p, tip=model.tip))(q, p)
+    kin = jax.jit(
+        lambda q, p: ports.kinematics(mb, added, q, p, tip=model.tip, thruster_points=thrusters)
+    )(q, p)
     np.testing.assert_allclose(kin.omega, omega, rtol=1e-12, atol=1e-14)
-    f_p = vs.momentum_rate(lambda qq: vs.mass_matrix(mb, qq) + added, q, omega)
-    np.testing.assert_allclose(kin.momentum_rate, f_p, rtol=1e-10, atol=1e-6)
+    inertia = jacobian_mass_matrix(mb, q) + added
+    np.testing.assert_allclose(kin.inertia, inertia, rtol=1e-12, atol=1e-12 * np.abs(inertia).max())
+    f_p = vs.momentum_rate(lambda qq: jacobian_mass_matrix(mb, qq) + added, q, omega)
+    assert np.linalg.norm(kin.momentum_rate - f_p) <= 1e-12 * np.linalg.norm(f_p)
     k = mb.n_joints
     np.testing.assert_allclose(
         kin.tip.position, vs.point_position(mb, q, k, model.tip), rtol=1e-13, atol=1e-12
     )
     jac = vs.point_jacobian(mb, q, k, model.tip)
     np.testing.assert_allclose(kin.tip.jacobian, jac, rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(kin.tip.velocity, jac[0:3] @ omega, rtol=1e-13, atol=1e-14)
     np.testing.assert_allclose(kin.tip_velocity_ned, vs.rotation(q[3:6]) @ jac[0:3] @ omega)
+    for i in range(k + 1):
+        jac = vs.point_jacobian(mb, q, i, mb.body(i).cg)
+        np.testing.assert_allclose(kin.cg[i], jac, rtol=1e-13, atol=1e-12)
+    for i, r in enumerate(thrusters):
+        jac = vs.point_jacobian(mb, q, 0, r)
+        np.testing.assert_allclose(kin.thrusters.jacobian[i], jac, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(kin.thrusters.velocity[i], jac[0:3] @ omega, atol=1e-14)
+        np.testing.assert_allclose(
+            kin.thrusters.position[i], vs.point_position(mb, q, 0, r), rtol=1e-14
+        )
+
+
+def test_crane_model_from_the_port_step_is_the_vessel_fixed_model():
+    """On a moving, heeled vessel the port step's crane model is `crane_dynamics` at the
+    plant's joint angles and rates: B and the chain depend on the joints alone."""
+    model = reference_model(wire=True)
+    mb, added = model.multibody, model.added_mass()
+    q = jnp.array([30.0, -20.0, 0.7, 0.1, -0.06, 2.1, 0.8, 0.5, -0.3])
+    omega = jnp.array([1.2, -0.4, 0.3, 0.05, -0.04, 0.07, 0.3, -0.2, 0.4])
+    p = (vs.mass_matrix(mb, q) + added) @ omega
+
+    @jax.jit
+    def both(q, p):
+        kin = ports.kinematics(mb, added, q, p, tip=model.tip, momentum_rate=False)
+        return (
+            crane_dynamics_from_kinematics(mb, kin, GRAVITY),
+            crane_dynamics(mb, q[6:], kin.omega[6:], GRAVITY),
+        )
+
+    from_kin, fixed = both(q, p)
+    for a, b in zip(from_kin, fixed, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-12 * np.abs(b).max())
+    assert np.abs(fixed[1]).max() > 1e2  # the rates load the joints
+
+
+def _primitives(jaxpr) -> set[str]:
+    names = set()
+    for eqn in jaxpr.eqns:
+        names.add(eqn.primitive.name)
+        for value in eqn.params.values():
+            for sub in value if isinstance(value, tuple | list) else (value,):
+                if isinstance(sub, jax.extend.core.ClosedJaxpr):
+                    names |= _primitives(sub.jaxpr)
+                elif isinstance(sub, jax.extend.core.Jaxpr):
+                    names |= _primitives(sub)
+    return names
+
+
+def test_batched_solves_call_no_lapack():
+    """ω = (B + B_A)⁻¹ p, the crane's ω̇_c and `acceleration_from_momentum_rate` under vmap:
+    no LAPACK primitive in the trace (batched LAPACK can deadlock the CPU runtime), and
+    the same numbers as one state at a time and as a dense LU."""
+    model = reference_model(wire=True)
+    mb, added = model.multibody, model.added_mass()
+    key_q, key_w = jax.random.split(jax.random.key(1))
+    q = 0.3 * jax.random.normal(key_q, (4, mb.n))
+    omega = 0.2 * jax.random.normal(key_w, (4, mb.n))
+    p = jax.vmap(lambda q, w: (vs.mass_matrix(mb, q) + added) @ w)(q, omega)
+    tau = jnp.array([1e5, -2e5, 3e4])
+
+    def one(q, p, w):
+        kin = ports.kinematics(mb, added, q, p, tip=model.tip)
+        accel = crane_acceleration(mb, q[6:], w[6:], tau)
+        inertia = lambda qq: vs.mass_matrix(mb, qq) + added
+        w_dot = multibody.acceleration_from_momentum_rate(inertia, q, w, kin.momentum_rate)
+        return kin.omega, accel, w_dot
+
+    batched = jax.jit(jax.vmap(one))
+    assert not _primitives(jax.make_jaxpr(jax.vmap(one))(q, p, omega).jaxpr) & LAPACK
+    out = batched(q, p, omega)
+    np.testing.assert_allclose(out[0], omega, rtol=1e-11, atol=1e-13)
+    for i in range(q.shape[0]):
+        for a, b in zip(out, jax.jit(one)(q[i], p[i], omega[i]), strict=True):
+            np.testing.assert_allclose(a[i], b, rtol=1e-12, atol=1e-14)
+        b_c, c_w, g_c = crane_dynamics(mb, q[i, 6:], omega[i, 6:])
+        lu = np.linalg.solve(np.asarray(b_c), np.asarray(tau - c_w - g_c))
+        np.testing.assert_allclose(out[1][i], lu, rtol=1e-11)
 
 
 def test_power_at_every_port_balances():

@@ -1,10 +1,16 @@
-"""The CPU pinning and XLA:CPU flags vesselsim sets against the jaxlib 0.10.2 deadlock."""
+"""The XLA:CPU flags vesselsim sets, and the CPU affinity it leaves alone, on import."""
 
+import json
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
-from vesselsim._xla_flags import SAFE_CPU_FLAGS, add_safe_cpu_flags, pin_to_one_cpu
+from vesselsim._xla_flags import SAFE_CPU_FLAGS, add_safe_cpu_flags
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_flags_are_added_to_an_empty_environment():
@@ -29,15 +35,43 @@ def test_the_test_process_runs_with_the_flags():
         assert any(f.split("=", 1)[0] == name for f in flags), name
 
 
-def test_the_test_process_runs_on_one_cpu():
-    """A pool of one XLA thread cannot deadlock in the batched LAPACK kernels."""
+def cpu_set():
     if not hasattr(os, "sched_getaffinity"):
         pytest.skip("no CPU affinity on this platform")
-    assert len(os.sched_getaffinity(0)) == 1
+    cpus = os.sched_getaffinity(0)
+    if len(cpus) < 2:
+        pytest.skip(f"needs 2 or more CPUs, this process may use {sorted(cpus)}")
+    return cpus
 
 
-def test_pinning_respects_the_opt_out():
-    if not hasattr(os, "sched_getaffinity"):
-        pytest.skip("no CPU affinity on this platform")
-    before = os.sched_getaffinity(0)
-    assert pin_to_one_cpu({"VESSELSIM_ALL_CPUS": "1"}) == before
+IMPORT_AND_COMPUTE = """
+import json, os
+seen = [sorted(os.sched_getaffinity(0))]
+import vesselsim
+seen.append(sorted(os.sched_getaffinity(0)))
+import tests.conftest  # the test setup neither
+seen.append(sorted(os.sched_getaffinity(0)))
+import jax.numpy as jnp
+float(jnp.sum(jnp.arange(3.0)))  # the CPU backend starts
+seen.append(sorted(os.sched_getaffinity(0)))
+print(json.dumps(seen))
+"""
+
+
+def test_import_leaves_the_cpu_affinity_unchanged():
+    cpus = cpu_set()
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    done = subprocess.run(
+        [sys.executable, "-c", IMPORT_AND_COMPUTE],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    before, after_import, after_conftest, after_backend = json.loads(done.stdout.splitlines()[-1])
+    assert before == sorted(cpus)
+    assert after_import == before, "import vesselsim changed the CPU affinity"
+    assert after_conftest == before, "tests/conftest.py changed the CPU affinity"
+    assert after_backend == before, "starting JAX's CPU backend changed the CPU affinity"

@@ -21,19 +21,18 @@ The public names below load their submodule on first use (PEP 562). That keeps
 `vesselsim --help` quick, and lets the command line choose equinox's runtime-error mode
 before equinox is imported (see `vesselsim.cli.console_main`).
 
-Importing vesselsim also restricts the process to one CPU and sets two XLA:CPU flags: with
-more CPUs, jaxlib 0.10.2's batched LAPACK kernels can deadlock the CPU runtime (see
-`vesselsim._xla_flags`; VESSELSIM_ALL_CPUS=1 opts out). Both take effect when vesselsim is
-imported before the first JAX computation.
+Importing vesselsim also sets two XLA:CPU flags (`vesselsim._xla_flags`); they take effect
+when vesselsim is imported before the first JAX computation. It leaves the process's CPU
+affinity alone: jaxlib 0.10.2's batched LAPACK kernels, which could deadlock its CPU
+runtime on two or more CPUs, are gone from the model (its small solves are closed forms and
+unrolled factorisations, `vesselsim.linalg`), so nothing needs pinning to one CPU.
 """
 
 import importlib as _importlib
 
 from vesselsim._xla_flags import add_safe_cpu_flags as _add_safe_cpu_flags
-from vesselsim._xla_flags import pin_to_one_cpu as _pin_to_one_cpu
 
 _add_safe_cpu_flags()
-_pin_to_one_cpu()
 
 import jax as _jax  # noqa: E402
 

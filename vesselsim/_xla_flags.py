@@ -1,19 +1,21 @@
-"""Settings vesselsim applies before JAX starts its CPU backend (jaxlib 0.10.2).
+"""XLA:CPU flags vesselsim sets before JAX starts its CPU backend (jaxlib 0.10.2).
 
-**One CPU for the XLA runtime.** With two or more CPUs, a compiled solve can deadlock:
-XLA:CPU runs independent thunks side by side on its intra-op thread pool, and jaxlib's
-batched LAPACK kernels (LU for `jnp.linalg.solve`, `eigh`, on vmapped batches) split
-their batch over that same pool and wait for it (`jax::ParallelBatchMap`). When every
-pool thread sits inside such a kernel, the work they wait for is queued behind them and
-never runs. We caught it in the closed-loop tests on the 2-core CI machine: a native
-stack of the hung process showed both pool threads in `ParallelBatchMap` (one in
-`LuDecomposition`, one in `EigenvalueDecompositionSymmetric`) and every other thread
-idle, with no CPU used. A pool of one thread runs those batches inline and cannot
-deadlock. XLA sizes its pool from the CPUs the process may run on, so `pin_to_one_cpu`
-restricts the process to one of them before the backend starts. Our solves are
-sequential time-stepping loops and gain little from a second core; every timing in the
-README was taken pinned to one core. Set VESSELSIM_ALL_CPUS=1 to keep all CPUs (and the
-risk).
+**No CPU pinning.** jaxlib 0.10.0–0.10.2 split batched LAPACK kernels (LU for
+`jnp.linalg.solve`, `eigh`/`pinv`, on vmapped batches) over XLA:CPU's intra-op thread
+pool and wait inside that pool (`jax::ParallelBatchMap`); when every pool thread waits,
+the work they wait for is queued behind them and a compiled solve deadlocks. It showed on
+the 2-core CI machine: both pool threads in `ParallelBatchMap`, one in `LuDecomposition`
+(ω = B⁻¹p), one in `EigenvalueDecompositionSymmetric` (the allocation's `pinv`).
+vesselsim once worked around it by restricting the process to one CPU at import (XLA
+sizes its pool from the CPUs the process may run on). It no longer does: the small
+solves of the closed loop are closed forms and unrolled Cholesky factorisations
+(`vesselsim.linalg`, the allocation's Gram solve in `vesselsim.control.allocation`), so
+the closed-loop model makes no LAPACK call, batched or not, and `import vesselsim`
+leaves the process's CPU affinity as it found it. A LAPACK call that comes back into a
+vmapped solve brings the hazard back with it (a library's implicit solver factoring its
+Newton matrix with `jnp.linalg` is one way): tests/test_cpu_stress.py runs batched
+closed-loop solves on two CPUs and fails on LAPACK custom calls in their compiled
+programs. To time on one core, run under `taskset -c 1`.
 
 **Two XLA flags** from upstream reports against jaxlib 0.10.2:
 `--xla_cpu_multi_thread_eigen=false` (the Eigen pool wedging on vmapped graphs) and
@@ -22,7 +24,7 @@ some reductions). They did not prevent the deadlock above; they are kept because
 cost little (about 7 % on a 400 s DP run). A flag the user set in XLA_FLAGS is left as
 set.
 
-XLA reads both when the backend starts (the first computation), not when jax is
+XLA reads them when the backend starts (the first computation), not when jax is
 imported.
 """
 
@@ -41,16 +43,3 @@ def add_safe_cpu_flags(environ=os.environ) -> str:
     flags += [f"{name}={value}" for name, value in SAFE_CPU_FLAGS.items() if name not in named]
     environ["XLA_FLAGS"] = " ".join(flags)
     return environ["XLA_FLAGS"]
-
-
-def pin_to_one_cpu(environ=os.environ) -> set[int] | None:
-    """Restrict this process (and the processes it starts) to the lowest CPU it may use,
-    unless VESSELSIM_ALL_CPUS is set or the platform cannot; returns the CPU set in force
-    (None where affinity is not supported)."""
-    if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpus = os.sched_getaffinity(0)
-    if environ.get("VESSELSIM_ALL_CPUS") or len(cpus) <= 1:
-        return cpus
-    os.sched_setaffinity(0, {min(cpus)})
-    return os.sched_getaffinity(0)

@@ -210,6 +210,12 @@ def run_case_study_command(args) -> dict:
         f"real-time factor {info['real_time_factor']:.2f} (simulated s per wall s, all cases), "
         f"jax {info['jax_version']} on {info['backend']}"
     )
+    for case, timing in info.get("per_case", {}).items():
+        print(
+            f"  {case}: {info['steps'][case]} steps, stepping {timing['stepping_time_s']:.2f} s, "
+            f"compile ≈ {timing['compile_time_s']:.1f} s, "
+            f"real-time factor {timing['real_time_factor']:.1f}"
+        )
     print(f"  wrote {len(paths)} files to {out}/ (results.nc, summary.json, report.md, figures)")
     return result.summary
 

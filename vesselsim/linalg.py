@@ -13,6 +13,7 @@ Shapes are static; loops over them unroll at trace time.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 
@@ -84,6 +85,60 @@ def cholesky_solve(lower: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[A
     return x
 
 
+def cholesky_columns(a: Float[Array, "n n"]) -> tuple[list[Array], list[Array]]:
+    """The columns of L (A = L Lᵀ, A symmetric positive definite) and its diagonal, unrolled.
+
+    Outer-product form: column j is A's column j (zeroed above the diagonal) over √A_jj,
+    then A loses the rank-one l lᵀ. Every step is a few whole-vector operations, with no
+    scatter into L, so the trace is short. Returns ([l_0 … l_{n−1}], each (n,) with exact
+    zeros above row j, [L_00 … L_{n−1,n−1}] as scalars): `cholesky`'s factor up to rounding.
+    """
+    n = a.shape[0]
+    columns, diagonal = [], []
+    for j in range(n):
+        col = a[:, j]
+        d = jnp.sqrt(col[j])
+        lower = col * (np.arange(n) >= j) / d
+        if j + 1 < n:
+            a = a - lower[:, None] * lower[None, :]
+        columns.append(lower)
+        diagonal.append(d)
+    return columns, diagonal
+
+
 def spd_solve(a: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[Array, " n"]:
-    """x with A x = b for a small symmetric positive definite A (the inertia B(q))."""
-    return cholesky_solve(cholesky(a), b)
+    """x (n,) with A x = b for a small symmetric positive definite A (the inertia B(q)).
+
+    `cholesky_columns`, then column-oriented forward and back substitution (each step one
+    scalar and one vector update). Uses the lower triangle of A.
+    """
+    n = a.shape[0]
+    columns, diagonal = cholesky_columns(a)
+    y = []
+    for j in range(n):
+        y.append(b[j] / diagonal[j])
+        b = b - columns[j] * y[j]
+    # Lᵀ x = y from the last row up; x holds the entries solved so far, zeros elsewhere.
+    x = jnp.zeros_like(b)
+    unit = np.eye(n)
+    for j in reversed(range(n)):
+        x = x + unit[j] * ((y[j] - columns[j] @ x) / diagonal[j])
+    return x
+
+
+def inv_small(a: Float[Array, "n n"]) -> Float[Array, "n n"]:
+    """Inverse of a small square matrix by Gauss–Jordan elimination without pivoting.
+
+    Only for matrices whose leading minors stay well away from zero, such as the implicit
+    stages' I + hγ·(damping, mobility) blocks (diagonally dominant for every step the
+    solver takes); a 3×3 goes to `inv3`.
+    """
+    n = a.shape[0]
+    if n == 3:
+        return inv3(a)
+    work = jnp.concatenate([a, jnp.eye(n, dtype=a.dtype)], axis=1)
+    for j in range(n):
+        work = work.at[j].divide(work[j, j])
+        factors = work[:, j].at[j].set(0.0)
+        work = work - factors[:, None] * work[j][None, :]
+    return work[:, n:]

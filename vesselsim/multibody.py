@@ -4,6 +4,15 @@ Generalised coordinates q = [N, E, D, φ, θ, ψ, q1..qk] and quasi-velocities
 ω = [u, v, w, p, q, r, q̇1..q̇k] (n = 6 + k). Body 0 is the vessel; body i ≥ 1 is link i.
 Every velocity and force here is expressed in the vessel's body axes unless a name says
 `_n` (inertial, NED).
+
+The recursive algorithms (`composite_inertia`, `newton_euler_momentum_rate`,
+`fixed_base_bias`) use spatial vectors in vessel body axes about the vessel origin O:
+a motion [v_O; ω] (v_O the velocity of the body point at O, [m/s, rad/s]) and a force or
+momentum [f; n_O] (n_O about O), in that order, so a power is their dot product and the
+vessel's spatial velocity is ω[0:6]. In these common axes no spatial transform is needed
+between bodies, and on the serial chain the recursions are prefix sums (velocities, the
+outward pass from the vessel to the tip) and suffix sums (composite inertias, momenta and
+forces, the inward pass).
 """
 
 from __future__ import annotations
@@ -14,11 +23,13 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from . import _validation as check
 from .constants import GRAVITY
 from .kinematics import alpha_transpose, axis_angle, beta, rotation, skew
+from .linalg import spd_solve
 
 JOINT_KINDS = ("revolute", "prismatic")
 
@@ -242,29 +253,200 @@ def cg_jacobians(mb: Multibody, q: Float[Array, " n"], frames=None) -> list[Arra
     """Port Jacobians (6, n) of every body's CG, vessel first (`frames`: from `link_frames`
     at q, to reuse them)."""
     frames = link_frames(mb, q) if frames is None else frames
-    out = []
-    for i in range(mb.n_joints + 1):
-        rot, origin = _body_pose(frames, i)
-        out.append(point_jacobian_in_frames(mb, frames, i, origin + rot @ mb.body(i).cg))
-    return out
+    chain = chain_in_frames(mb, frames)
+    return list(chain_point_jacobians(chain, range(mb.n_joints + 1), chain.cg))
+
+
+class SpatialInertia(NamedTuple):
+    """Rigid-body inertias in vessel body axes about the vessel origin O (leading axes batch).
+
+    As the 6×6 map from a motion [v_O; ω] to a momentum [f; n_O] it is
+    [[m I₃, −[m c]×], [[m c]×, I_O]].
+    """
+
+    mass: Float[Array, "..."]  # m [kg]
+    moment: Float[Array, "... 3"]  # first moment m c [kg·m], c the CG in the vessel frame
+    rotational: Float[Array, "... 3 3"]  # I_O = I_c + m([c]×)ᵀ[c]× about O [kg·m²]
+
+
+class Chain(NamedTuple):
+    """The multibody at joint coordinates q[6:], in vessel body axes about the vessel origin.
+
+    subspace: (k, 6) joint motion subspaces S_j, the spatial motion of link j per unit
+        joint rate: [a_j × e_j; e_j] (revolute about e_j through a_j) or [e_j; 0]
+        (prismatic), [m/s, rad/s per rad/s or m/s]. S_j is fixed in link j − 1.
+    bodies: the `SpatialInertia` of every body, leading axis k + 1, vessel first.
+    cg: (k + 1, 3) every body's CG in the vessel frame [m], vessel first.
+    """
+
+    subspace: Float[Array, "k 6"]
+    bodies: SpatialInertia
+    cg: Float[Array, "b 3"]
+
+
+def chain_in_frames(mb: Multibody, frames) -> Chain:
+    """The `Chain` of `mb` from the link `frames` of `link_frames` (no other walk of q)."""
+    k = mb.n_joints
+    bodies = [mb.body(i) for i in range(k + 1)]
+    rot = jnp.stack([jnp.eye(3)] + [f.rotation for f in frames])
+    origin = jnp.stack([jnp.zeros(3)] + [f.origin for f in frames])
+    mass = jnp.stack([b.mass for b in bodies])
+    cg = origin + jnp.einsum("bij,bj->bi", rot, jnp.stack([b.cg for b in bodies]))
+    inertia_cg = jnp.einsum("bij,bjk,blk->bil", rot, jnp.stack([b.inertia for b in bodies]), rot)
+    # Parallel axes: I_O = I_c + m(|c|² I₃ − c cᵀ).
+    square = jnp.sum(cg * cg, axis=1)[:, None, None]
+    shift = square * jnp.eye(3)[None] - cg[:, :, None] * cg[:, None, :]
+    inertia = SpatialInertia(mass, mass[:, None] * cg, inertia_cg + mass[:, None, None] * shift)
+    if k == 0:
+        return Chain(jnp.zeros((0, 6)), inertia, cg)
+    axis = jnp.stack([f.axis for f in frames])
+    point = jnp.stack([f.joint_point for f in frames])
+    revolute = np.array([link.kind == "revolute" for link in mb.links])[:, None]
+    lin = jnp.where(revolute, jnp.cross(point, axis), axis)
+    ang = jnp.where(revolute, axis, 0.0)
+    return Chain(jnp.concatenate([lin, ang], axis=1), inertia, cg)
+
+
+def _point_velocity_maps(motion: Float[Array, "m 6 n"], r: Float[Array, "m 3"]) -> Array:
+    """[v_P; ω] (m, 6, n) of points r (m, 3) from spatial motions [v_O; ω] (m, 6, n)."""
+    lin = motion[:, 0:3] + jnp.cross(motion[:, 3:6], r[:, :, None], axis=1)
+    return jnp.concatenate([lin, motion[:, 3:6]], axis=1)
+
+
+def chain_point_jacobians(chain: Chain, bodies, points: Float[Array, "m 3"]) -> Array:
+    """Port Jacobians J_P (m, 6, n) of points (m, 3) in the vessel frame [m], point i fixed
+    on body `bodies[i]` (static ints, 0 the vessel): as `point_jacobian`, from the chain.
+
+    Column j of the vessel's six is the unit motion e_j, of joint j the motion subspace
+    S_j where the joint moves the body (j ≤ body), zero elsewhere; each is then seen at
+    the point (v_P = v_O + ω × r).
+    """
+    k = chain.subspace.shape[0]
+    bodies = np.asarray(list(bodies), dtype=int)
+    moves = np.arange(k)[None, :] < bodies[:, None]  # (m, k)
+    joints = jnp.where(moves[:, None, :], chain.subspace.T[None], 0.0)
+    vessel = jnp.broadcast_to(jnp.eye(6)[None], (len(bodies), 6, 6))
+    return _point_velocity_maps(jnp.concatenate([vessel, joints], axis=2), points)
+
+
+def _inertia_times(inertia: SpatialInertia, motion: Float[Array, "... 6"]) -> Array:
+    """The momentum I V (…, 6) of spatial inertias (…) moving with V (…, 6)."""
+    v, w = motion[..., 0:3], motion[..., 3:6]
+    lin = inertia.mass[..., None] * v - jnp.cross(inertia.moment, w)
+    ang = jnp.cross(inertia.moment, v) + jnp.einsum("...ij,...j->...i", inertia.rotational, w)
+    return jnp.concatenate([lin, ang], axis=-1)
+
+
+def _inertia_matrix(inertia: SpatialInertia) -> Float[Array, "6 6"]:
+    """One `SpatialInertia` as its 6×6 matrix on [v_O; ω]."""
+    h = skew(inertia.moment)
+    top = jnp.concatenate([inertia.mass * jnp.eye(3), -h], axis=1)
+    return jnp.concatenate([top, jnp.concatenate([h, inertia.rotational], axis=1)], axis=0)
+
+
+def _cross_motion(a: Float[Array, "... 6"], b: Float[Array, "... 6"]) -> Array:
+    """a ×̂ b of spatial motions: the rate of a motion b fixed in a body moving with a."""
+    v, w = a[..., 0:3], a[..., 3:6]
+    bv, bw = b[..., 0:3], b[..., 3:6]
+    return jnp.concatenate([jnp.cross(w, bv) + jnp.cross(v, bw), jnp.cross(w, bw)], axis=-1)
+
+
+def _cross_force(a: Float[Array, "... 6"], f: Float[Array, "... 6"]) -> Array:
+    """a ×* f = −(a ×̂)ᵀ f: the rate of a force or momentum f carried by the motion a."""
+    v, w = a[..., 0:3], a[..., 3:6]
+    fl, fa = f[..., 0:3], f[..., 3:6]
+    return jnp.concatenate([jnp.cross(w, fl), jnp.cross(w, fa) + jnp.cross(v, fl)], axis=-1)
+
+
+def _subtree_sums(x: Array) -> Array:
+    """Σ_{l ≥ i} x_l for every i along the leading (body) axis: a subtree's total."""
+    return jax.lax.cumsum(x, axis=0, reverse=True)
+
+
+def composite_inertia(chain: Chain) -> Float[Array, "n n"]:
+    """B(q) (n, n) by the composite-rigid-body algorithm, in vessel body axes [kg, kg·m²].
+
+    With the subtree inertias I^c_i = Σ_{l ≥ i} I_l and F_j = I^c_j S_j: the vessel block
+    is I^c_0, the vessel–joint columns F_j, and B_ij = S_iᵀ F_max(i,j) between joints.
+    Equal to Σ_i J_iᵀ blockdiag(m_i I₃, R_i I_i R_iᵀ) J_i (MODEL.md §3).
+    """
+    subtree = SpatialInertia(*(_subtree_sums(x) for x in chain.bodies))
+    s = chain.subspace
+    force = _inertia_times(SpatialInertia(*(x[1:] for x in subtree)), s)  # F_j (k, 6)
+    vessel = _inertia_matrix(SpatialInertia(*(x[0] for x in subtree)))
+    gram = s @ force.T  # S_iᵀ F_j: the joint block's upper triangle (i ≤ j)
+    joints = jnp.triu(gram) + jnp.triu(gram, 1).T
+    return jnp.concatenate(
+        [jnp.concatenate([vessel, force.T], axis=1), jnp.concatenate([force, joints], axis=1)],
+        axis=0,
+    )
+
+
+def newton_euler_momentum_rate(
+    chain: Chain, omega: Float[Array, " n"], added_mass: Float[Array, "n n"] | None = None
+) -> Float[Array, " n"]:
+    """f_p(q, ω) (n,) of the inertia B(q) + B_A from one Newton–Euler pass (MODEL.md §4).
+
+    Outward, the spatial velocities V_0 = ω[0:6] and V_j = V_{j−1} + S_j q̇_j; inward, the
+    subtree momenta H_j = Σ_{l ≥ j} I_l V_l. In quasi-coordinates with a body-axes
+    base (B depends on the joints alone):
+
+        vessel rows  −V_0 ×* p_v:  ṗ_lin = p_lin × ω_b,  ṗ_ang = p_ang × ω_b + p_lin × v_b,
+        joint rows   ∂T/∂q_j = ½ ωᵀ (∂B/∂q_j) ω = H_jᵀ (V_{j−1} ×̂ S_j),
+
+    p_v = H_0 + (B_A ω)[0:6] the vessel rows of p = (B + B_A) ω [kg·m/s, kg·m²/s]. The
+    joint row is the power of Ṡ_j = V_{j−1} ×̂ S_j (S_j is carried by link j − 1) against
+    the momentum of everything the joint moves. B_A (n, n) is constant in body axes (None:
+    none), so it adds to p_v and to nothing else. Units: N, N·m (joint rows N·m or N).
+    """
+    s = chain.subspace
+    motion = s * omega[6:, None]
+    velocity = omega[None, 0:6] + jnp.concatenate([jnp.zeros((1, 6)), jnp.cumsum(motion, axis=0)])
+    momentum = _subtree_sums(_inertia_times(chain.bodies, velocity))
+    p_v = momentum[0] if added_mass is None else momentum[0] + added_mass[0:6] @ omega
+    joints = jnp.sum(momentum[1:] * _cross_motion(velocity[:-1], s), axis=1)
+    return jnp.concatenate([-_cross_force(omega[0:6], p_v), joints])
+
+
+def fixed_base_bias(
+    chain: Chain, omega_c: Float[Array, " k"], g=GRAVITY
+) -> tuple[Float[Array, " k"], Float[Array, " k"]]:
+    """(C_c ω_c, g_c), each (k,): the joint torques [N·m or N] of the crane on a vessel held
+    fixed and upright, at joint rates `omega_c` (k,) and zero joint accelerations.
+
+    The Newton–Euler pass of the fixed-base chain: V_j = Σ_{m ≤ j} S_m q̇_m and
+    A_j = Σ_{m ≤ j} V_m ×̂ S_m q̇_m outward, f_l = I_l A_l + V_l ×* I_l V_l and
+    C_c ω_c = S_jᵀ Σ_{l ≥ j} f_l inward. Gravity is a base accelerating up at g
+    [m/s²] (body z is down on the upright vessel): g_c = S_jᵀ I^c_j [0, 0, −g, 0, 0, 0],
+    which needs only the subtree masses and first moments. C_c ω_c + g_c is the whole
+    Newton–Euler pass with gravity, and g_c = ∂V/∂q_c.
+    """
+    s = chain.subspace
+    links = SpatialInertia(*(x[1:] for x in chain.bodies))
+    motion = s * omega_c[:, None]
+    velocity = jnp.cumsum(motion, axis=0)
+    acceleration = jnp.cumsum(_cross_motion(velocity, motion), axis=0)
+    force = _inertia_times(links, acceleration) + _cross_force(
+        velocity, _inertia_times(links, velocity)
+    )
+    coriolis = jnp.sum(s * _subtree_sums(force), axis=1)
+    up = (g * jnp.array([0.0, 0.0, -1.0]))[None, :]
+    mass, moment = _subtree_sums(links.mass), _subtree_sums(links.moment)
+    weight = jnp.concatenate([mass[:, None] * up, jnp.cross(moment, up)], axis=1)
+    return coriolis, jnp.sum(s * weight, axis=1)
 
 
 def mass_matrix(mb: Multibody, q, frames=None, jacobians=None) -> Float[Array, "n n"]:
-    """B(q) = Σ_i J_iᵀ blockdiag(m_i I₃, R_i I_i R_iᵀ) J_i, full and SPD (MODEL.md §3).
+    """B(q) = Σ_i J_iᵀ blockdiag(m_i I₃, R_i I_i R_iᵀ) J_i (n, n), full and SPD (MODEL.md §3),
+    by the composite-rigid-body algorithm (`composite_inertia`).
 
-    `frames` and `jacobians` (from `link_frames` and `cg_jacobians` at q) are reused when
-    given, so the port step computes the link frames once.
+    `frames` (from `link_frames` at q) is reused when given, so the port step computes the
+    link frames once. `jacobians` (the CG Jacobians of `cg_jacobians`) is accepted for
+    callers that pass it; the recursion does not need it.
     """
     q = check_coordinates(mb, q)
     frames = link_frames(mb, q) if frames is None else frames
-    jacobians = cg_jacobians(mb, q, frames) if jacobians is None else jacobians
-    out = jnp.zeros((mb.n, mb.n))
-    for i, jac in enumerate(jacobians):
-        body = mb.body(i)
-        rot = jnp.eye(3) if i == 0 else frames[i - 1].rotation
-        jv, jw = jac[0:3], jac[3:6]
-        out = out + body.mass * (jv.T @ jv) + jw.T @ (rot @ body.inertia @ rot.T) @ jw
-    return out
+    return composite_inertia(chain_in_frames(mb, frames))
 
 
 def kinetic_energy(mb: Multibody, q, omega) -> Float[Array, ""]:
@@ -299,10 +481,14 @@ def momentum_rate(
 def acceleration_from_momentum_rate(
     inertia: Callable[[Array], Array], q, omega, p_dot
 ) -> Float[Array, " n"]:
-    """ω̇ from ṗ = d(Bω)/dt: solves B ω̇ = ṗ − Ḃ ω, Ḃ taken along q̇ = βω."""
+    """ω̇ from ṗ = d(Bω)/dt: solves B ω̇ = ṗ − Ḃ ω, Ḃ taken along q̇ = βω.
+
+    The solve is an unrolled Cholesky (`linalg.spd_solve`): B is SPD, and batched LAPACK
+    under vmap can deadlock the CPU runtime.
+    """
     qdot = beta(q) @ omega
     b_q, b_dot = jax.jvp(inertia, (q,), (qdot,))
-    return jnp.linalg.solve(b_q, p_dot - b_dot @ omega)
+    return spd_solve(b_q, p_dot - b_dot @ omega)
 
 
 def quasi_acceleration(mb: Multibody, q, omega, tau) -> Float[Array, " n"]:

@@ -5,8 +5,9 @@ state q and p) is the one element every subsystem connects to. A subsystem sees 
 velocity ν_P = J_P(q) ω and returns a port force F_P, which enters ṗ as J_Pᵀ F_P. After
 MuJoCo MJX's `forward.py`, one evaluation of the model is a pipeline:
 
-1. `kinematics` — ω = B(q)⁻¹ p, the link frames, B(q), f_p(q, ω) and every port's
-   position, velocity and Jacobian, computed **once** into a `Kinematics` pytree;
+1. `kinematics` — the link frames, B(q) (composite-rigid-body algorithm), ω = B(q)⁻¹ p,
+   f_p(q, ω) (one Newton–Euler pass) and every port's position, velocity and Jacobian,
+   computed **once** into a `Kinematics` pytree;
 2. each subsystem reads its port of that pytree and returns its port force (`Forces`);
 3. `quasi_forces` maps every port force to its quasi-force J_Pᵀ F_P (named, so a user can
    ask what each subsystem did), and `total` sums them.
@@ -22,18 +23,20 @@ body axes; the tip's velocity also in NED (the wire works in NED). Shapes: n = 6
 from __future__ import annotations
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .kinematics import alpha_transpose, beta, rotation, skew
+from .kinematics import rotation
+from .linalg import spd_solve
 from .multibody import (
+    Chain,
     Multibody,
-    cg_jacobians,
+    chain_in_frames,
+    chain_point_jacobians,
+    composite_inertia,
     link_frames,
-    mass_matrix,
+    newton_euler_momentum_rate,
     point_in_frames,
-    point_jacobian_in_frames,
 )
 
 
@@ -61,9 +64,9 @@ class Kinematics(eqx.Module):
     cg: (k + 1, 6, n) CG port Jacobians, vessel first (gravity).
     tip: the crane-tip `Port` (None without a crane), with `tip_velocity_ned` (3,) [m/s].
     thrusters: a `Port` batch (m, …) at the thruster points on the hull, or None.
-    inertia_tangent: the linear map q̇ ↦ dB(q)[q̇] (n, n) at q, from the same trace as B:
-        Ḃ and ∂B/∂q for models that need them (the crane drives), with no second pass
-        over the link frames. None where f_p was not asked for.
+    chain: the `multibody.Chain` at q (joint motion subspaces (k, 6), body spatial inertias
+        and CGs, vessel body axes about the vessel origin) that B, f_p and the CG ports
+        came from; the crane drives' model reuses it, with no second walk of the links.
     """
 
     q: Float[Array, " n"]
@@ -75,18 +78,11 @@ class Kinematics(eqx.Module):
     tip: Port | None
     tip_velocity_ned: Float[Array, "3"] | None
     thrusters: Port | None
-    inertia_tangent: object | None
+    chain: Chain
 
     @property
     def n(self) -> int:
         return self.q.shape[0]
-
-
-def _inertia_and_geometry(mb: Multibody, added_mass, q):
-    """(B(q) + B_A, (link frames, CG Jacobians)): the one function of q that walks the chain."""
-    frames = link_frames(mb, q)
-    jacobians = cg_jacobians(mb, q, frames)
-    return mass_matrix(mb, q, frames, jacobians) + added_mass, (frames, jnp.stack(jacobians))
 
 
 def kinematics(
@@ -101,42 +97,32 @@ def kinematics(
 ) -> Kinematics:
     """The port step at (q, p): ω, frames, B, f_p and every port, once.
 
+    added_mass: (n, n) B_A, constant in body axes [kg, kg·m²].
+    q, p: (n,) coordinates [m, rad] and quasi-momentum [kg·m/s, kg·m²/s].
     tip: (3,) the crane tip in the last link's frame [m] (None: no tip port).
     thruster_points: (m, 3) thruster positions on the hull, vessel body frame [m].
-    momentum_rate (static): also f_p and the tangent of B (the explicit right-hand side
-        needs them; the stiff wire part of an IMEX split needs only ω and the tip).
+    momentum_rate (static): also f_p (the explicit right-hand side needs it; the stiff
+        wire part of an IMEX split needs only ω and the tip).
 
-    f_p = d(βᵀ)/dt α p + βᵀ ∂L/∂q with L(q') = ½ w(q')ᵀ B(q') w(q'), w(q') = α(q')ᵀ q̇ and
-    q̇ = β ω held fixed (MODEL.md §4): ∂L/∂q = (∂w/∂q)ᵀ B ω + ½ ∂(ωᵀ B ω)/∂q|_ω, whose
-    second term is the transpose of B's tangent map applied to ½ ω ωᵀ. B and its tangent
-    come from one linearisation, so the chain is walked once.
+    One walk of the link frames gives the `multibody.Chain`; B(q) is its composite-rigid-
+    body inertia, ω = (B + B_A)⁻¹ p an unrolled Cholesky solve (no LAPACK, safe under
+    vmap), and f_p one Newton–Euler pass over the chain (`multibody.
+    newton_euler_momentum_rate`: Kirchhoff's form on the vessel rows, ½ ωᵀ ∂B/∂q_j ω on
+    the joint rows).
     """
-    if momentum_rate:
-        inertia, tangent, (frames, jac_cg) = jax.linearize(
-            lambda qq: _inertia_and_geometry(mb, added_mass, qq), q, has_aux=True
-        )
-    else:
-        inertia, (frames, jac_cg) = _inertia_and_geometry(mb, added_mass, q)
-        tangent = None
-    omega = jnp.linalg.solve(inertia, p)
+    frames = link_frames(mb, q)
+    chain = chain_in_frames(mb, frames)
+    inertia = composite_inertia(chain) + added_mass
+    jac_cg = chain_point_jacobians(chain, range(mb.n_joints + 1), chain.cg)
+    omega = spd_solve(inertia, p)
     rot = rotation(q[3:6])
-
-    f_p = None
-    if momentum_rate:
-        p_omega = inertia @ omega
-        beta_q = beta(q)
-        qdot = beta_q @ omega
-        p_conj = alpha_transpose(q).T @ p_omega  # momentum conjugate to q
-        _, dbeta_t = jax.jvp(lambda qq: beta(qq).T @ p_conj, (q,), (qdot,))
-        _, w_vjp = jax.vjp(lambda qq: alpha_transpose(qq) @ qdot, q)
-        (dB_t,) = jax.linear_transpose(tangent, q)(0.5 * jnp.outer(omega, omega))
-        f_p = dbeta_t + beta_q.T @ (w_vjp(p_omega)[0] + dB_t)
+    f_p = newton_euler_momentum_rate(chain, omega, added_mass) if momentum_rate else None
 
     tip_port, tip_vel_n = None, None
     if tip is not None:
         body = mb.n_joints
         r = point_in_frames(mb, frames, body, tip)
-        jac = point_jacobian_in_frames(mb, frames, body, r)
+        jac = chain_point_jacobians(chain, (body,), r[None])[0]
         vel = jac[0:3] @ omega
         tip_port = Port(q[0:3] + rot @ r, vel, jac)
         tip_vel_n = rot @ vel
@@ -155,7 +141,7 @@ def kinematics(
         tip=tip_port,
         tip_velocity_ned=tip_vel_n,
         thrusters=thrusters,
-        inertia_tangent=tangent,
+        chain=chain,
     )
 
 
@@ -163,13 +149,10 @@ def vessel_points(q, omega, rot, points: Float[Array, "m 3"]) -> Port:
     """Ports at `points` (m, 3) fixed on the hull (vessel body frame [m]): J = [I −[r]× 0]."""
     n = q.shape[0]
     points = jnp.asarray(points, dtype=float)
-
-    def one(r):
-        lin = jnp.concatenate([jnp.eye(3), -skew(r), jnp.zeros((3, n - 6))], axis=1)
-        ang = jnp.concatenate([jnp.zeros((3, 3)), jnp.eye(3), jnp.zeros((3, n - 6))], axis=1)
-        return jnp.concatenate([lin, ang], axis=0)
-
-    jac = jax.vmap(one)(points)
+    m = points.shape[0]
+    unit = jnp.broadcast_to(jnp.eye(6, n)[None], (m, 6, n))
+    lin = unit[:, 0:3] + jnp.cross(unit[:, 3:6], points[:, :, None], axis=1)
+    jac = jnp.concatenate([lin, unit[:, 3:6]], axis=1)
     vel = jnp.einsum("mij,j->mi", jac[:, 0:3], omega)
     return Port(q[None, 0:3] + points @ rot.T, vel, jac)
 

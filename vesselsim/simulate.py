@@ -30,6 +30,7 @@ from .control.crane import CraneController, default_crane_controller
 from .hydro.model import Environment
 from .kinematics import beta
 from .multibody import Multibody, check_coordinates, mass_matrix
+from .solver import WireIMEX
 from .system import (
     ClosedLoop,
     ClosedLoopRun,
@@ -268,33 +269,33 @@ IMEX_SOLVERS = (diffrax.KenCarp3, diffrax.KenCarp4, diffrax.KenCarp5, diffrax.Si
 
 
 def default_solver(model: VesselModel, rtol: float = 1e-4) -> diffrax.AbstractSolver:
-    """Tsit5 without a wire; with one, KenCarp4 IMEX (the wire implicit).
+    """`WireIMEX` (KenCarp4 IMEX, the stiff wire, crane drives and thrusters implicit in
+    structured blocks) for a vessel with a crane or a wire; Tsit5 for the bare vessel.
 
-    Its root finder is diffrax's default chord iteration for rtol >= 1e-5 and Newton (a
-    fresh Jacobian per iteration) below. On the loaded case study at rtol 1e-4
-    (benchmarks/bench_full_model.py) the chord ran 3.4× faster than Newton and was no
-    less accurate; at rtol 1e-6 it kept failing and shrinking the step, as the stiff wire
-    Jacobian turns with the element directions, and Newton is the one that finishes.
-    A traced rtol (tolerances as array leaves) gets the chord.
+    On the case study (benchmarks/profile_case_study.py) the unloaded case takes steps of
+    ≈ 0.6 s where an explicit solver is held to ≈ 0.14 s by the crane drives' rate
+    feedback, and the loaded case's implicit solve is over 33 unknowns in 3 × 3 blocks
+    instead of a dense 94 × 94 Jacobian from 94 JVPs.
     """
-    if model.wire is None:
+    if model.wire is None and model.multibody.n_joints == 0:
         return diffrax.Tsit5()
-    if not check.is_concrete(rtol) or float(rtol) >= 1e-5:
-        return diffrax.KenCarp4()
-    return diffrax.KenCarp4(root_finder=diffrax.with_stepsize_controller_tols(optx.Newton)())
+    return WireIMEX(rtol=rtol)
 
 
 def solver_name(solver: diffrax.AbstractSolver) -> str:
     """A one-line description of `solver` for reports."""
+    if isinstance(solver, WireIMEX):
+        return f"{solver.method} IMEX (wire, crane drives and thrusters implicit, structured)"
     if not isinstance(solver, IMEX_SOLVERS):
         return type(solver).__name__
     finder = getattr(solver, "root_finder", None)
     kind = "Newton" if isinstance(finder, optx.Newton) else "chord"
-    return f"{type(solver).__name__} IMEX (wire implicit, {kind})"
+    return f"{type(solver).__name__} IMEX (dense implicit part, {kind})"
 
 
 def closed_loop_terms(solver: diffrax.AbstractSolver, model: VesselModel):
-    """The diffrax terms for `solver`: (explicit, stiff) for an IMEX solver, else one term."""
+    """The diffrax terms for `solver`: (explicit, stiff) for diffrax's IMEX solvers, else one
+    term (`WireIMEX` evaluates its split itself)."""
     if isinstance(solver, IMEX_SOLVERS):
         if model.wire is None:
             raise ValueError(f"{type(solver).__name__} is an IMEX solver: it needs a wire model")
@@ -323,22 +324,31 @@ def solve_closed_loop(
 ) -> ClosedLoopRun:
     """Pure, jittable, differentiable closed-loop solve saving at `ts` [s].
 
-    solver: default `default_solver(model, rtol)`; an IMEX solver gets the split
-    (`closed_loop_terms`). dt: a fixed step [s] instead of the adaptive PID controller.
+    solver: default `default_solver(model, rtol)`; diffrax's IMEX solvers get the split
+    (`closed_loop_terms`). rtol, atol: `WireIMEX` reads atol as the scale of its
+    per-quantity tolerances (`vesselsim.solver.ErrorScale`, whose defaults are those of
+    atol = 1e-4). dt: a fixed step [s] instead of the adaptive PID controller.
     adjoint: how diffrax differentiates the solve (default
     `diffrax.RecursiveCheckpointAdjoint()`).
     """
     solver = default_solver(model, rtol) if solver is None else solver
-    controller = (
-        diffrax.PIDController(rtol=rtol, atol=atol) if dt is None else diffrax.ConstantStepSize()
-    )
+    dt0 = dt
+    if isinstance(solver, WireIMEX):
+        # Its error is scaled per quantity inside the solver (`vesselsim.solver.ErrorScale`).
+        solver = solver.with_tolerances(rtol, atol)
+        controller = solver.step_size_controller(step_ts=ts)
+        dt0 = 0.01 if dt is None else dt
+    else:
+        controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    if dt is not None:
+        controller = diffrax.ConstantStepSize()
     loop = ClosedLoop(model, env, ctrl, crane, noise)
     sol = diffrax.diffeqsolve(
         closed_loop_terms(solver, model),
         solver,
         t0=ts[0],
         t1=ts[-1],
-        dt0=dt,
+        dt0=dt0,
         y0=state0,
         args=loop,
         saveat=diffrax.SaveAt(ts=ts),

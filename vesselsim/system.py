@@ -80,7 +80,6 @@ from .wire import (
     WireState,
     static_tip_force,
     tip_loads,
-    tip_wire_derivative,
     top_force,
     wire_derivative,
     wire_initial_state,
@@ -277,6 +276,76 @@ def _kinematics(loop: ClosedLoop, state: ClosedLoopState, momentum_rate: bool) -
     )
 
 
+class DPCommand(eqx.Module):
+    """The DP chain's outputs and state rates at one time: measurement y (3,), reference
+    and observer outputs, τ_c (3,) [N, N, N·m] and the allocated thrusts T_c (m,) [N]."""
+
+    measurement: Array
+    reference: Any
+    observer: Any
+    tau: Array
+    thrust: Array
+    d_reference: ReferenceState
+    d_dp: Array
+    d_observer: ObserverState
+
+
+def dp_command(loop: ClosedLoop, t, state: ClosedLoopState) -> DPCommand:
+    """Measurement → reference model → DP PID → observer → allocation at time t [s].
+
+    The controllers see the measured [N, E, ψ] and their own states, never the true state.
+    """
+    ctrl, q = loop.dp, state.q
+    y = jnp.stack([q[0], q[1], q[5]])
+    if loop.noise is not None:
+        y = y + loop.noise.evaluate(t)
+    ref_out, d_reference = reference_filter_derivative(
+        ctrl.reference, state.reference, schedule_value(ctrl.schedule, t, ctrl.start, ctrl.smooth)
+    )
+    tau_c, d_dp = dp_derivative(
+        ctrl.dp, state.dp_integral, ref_out.x, ref_out.dx, state.observer.eta, state.observer.nu
+    )
+    obs_out, d_observer = observer_derivative(ctrl.observer, state.observer, y, tau_c)
+    thrust_cmd = allocate_saturated(ctrl.allocation, tau_c, smooth=ctrl.smooth)
+    return DPCommand(y, ref_out, obs_out, tau_c, thrust_cmd, d_reference, d_dp, d_observer)
+
+
+def thruster_inflow(loop: ClosedLoop, rotation, point_velocity) -> Float[Array, " m"]:
+    """u_T (m,) [m/s]: each thruster's speed through the water along its axis, from its
+    port's body-axes velocity (m, 3) and the uniform current."""
+    current_b = rotation.T @ loop.env.current  # uniform: the same at every hull port
+    return jnp.sum(loop.dp.thrusters.direction * (point_velocity - current_b[None, :]), axis=1)
+
+
+def thruster_local_derivative(
+    loop: ClosedLoop, shaft_speed, duct_speed, thrust_integral, thrust_cmd, u_t
+):
+    """((ω̇_p, u̇_a), (Q_m, ż)): the thrusters' shaft and duct-flow rates, each (m,), with
+    the motor torque of the local thrust controller and its integrator rate.
+
+    Why it is its own function: a working thruster's local loop is stiff (the duct flow
+    alone, m_w u̇_a = T − 2ρA|ū_a|ū_a, has an eigenvalue of −4ρA|ū_a|/m_w, ≈ −25 s⁻¹ on
+    the reference thrusters at 5 m/s, and the thrust controller closes a fast loop around
+    the shaft), and each thruster's (ω_p, u_a, z) depends only on itself given the command
+    and the inflow: the IMEX solver takes these 3 × 3 blocks implicitly
+    (`vesselsim.solver`).
+    """
+    ctrl, rho = loop.dp, loop.plant.hydro.rho
+    tp = ctrl.thrusters
+    thrust, _ = thruster_forces(tp, shaft_speed, duct_speed, rho)
+    q_motor, d_thrust_int = thrust_controller_derivative(
+        ctrl.thrust_gains,
+        thrust_integral,
+        thrust_cmd,
+        thrust,
+        shaft_speed,
+        tp.p_max,
+        smooth=ctrl.smooth,
+    )
+    rates = thruster_state_derivative(tp, shaft_speed, duct_speed, q_motor, u_t, rho)
+    return rates, (q_motor, d_thrust_int)
+
+
 def closed_loop_rhs(
     t, state: ClosedLoopState, loop: ClosedLoop, part: str = "all"
 ) -> tuple[ClosedLoopState, Signals]:
@@ -290,36 +359,20 @@ def closed_loop_rhs(
     kin = _kinematics(loop, state, momentum_rate=True)
     q, omega = kin.q, kin.omega
 
-    # Measurement and observer (the controller never sees the true state).
-    y = jnp.stack([q[0], q[1], q[5]])
-    if loop.noise is not None:
-        y = y + loop.noise.evaluate(t)
-    ref_out, d_reference = reference_filter_derivative(
-        ctrl.reference, state.reference, schedule_value(ctrl.schedule, t, ctrl.start, ctrl.smooth)
-    )
-    tau_c, d_dp = dp_derivative(
-        ctrl.dp, state.dp_integral, ref_out.x, ref_out.dx, state.observer.eta, state.observer.nu
-    )
-    obs_out, d_observer = observer_derivative(ctrl.observer, state.observer, y, tau_c)
-
-    # Allocation, local thrust control, thruster dynamics on their ports.
+    cmd = dp_command(loop, t, state)
     tp = ctrl.thrusters
-    thrust_cmd = allocate_saturated(ctrl.allocation, tau_c, smooth=ctrl.smooth)
     thrust, _ = thruster_forces(tp, state.shaft_speed, state.duct_speed, hydro.rho)
-    q_motor, d_thrust_int = thrust_controller_derivative(
-        ctrl.thrust_gains,
-        state.thrust_integral,
-        thrust_cmd,
-        thrust,
-        state.shaft_speed,
-        tp.p_max,
-        smooth=ctrl.smooth,
+    u_t = thruster_inflow(loop, kin.rotation, kin.thrusters.velocity)
+    (d_shaft, d_duct), (q_motor, d_thrust_int) = thruster_local_derivative(
+        loop, state.shaft_speed, state.duct_speed, state.thrust_integral, cmd.thrust, u_t
     )
-    current_b = kin.rotation.T @ env.current  # uniform: the same at every hull port
-    u_t = jnp.sum(tp.direction * (kin.thrusters.velocity - current_b[None, :]), axis=1)
-    d_shaft, d_duct = thruster_state_derivative(
-        tp, state.shaft_speed, state.duct_speed, q_motor, u_t, hydro.rho
-    )
+    if part != "all":
+        # Each thruster's local loop is stiff (see `thruster_local_derivative`).
+        d_shaft, d_duct = jnp.zeros_like(d_shaft), jnp.zeros_like(d_duct)
+        d_thrust_int = jnp.zeros_like(d_thrust_int)
+    ref_out, obs_out, tau_c, thrust_cmd = cmd.reference, cmd.observer, cmd.tau, cmd.thrust
+    y = cmd.measurement
+    d_reference, d_dp, d_observer = cmd.d_reference, cmd.d_dp, cmd.d_observer
     power = shaft_power(q_motor, state.shaft_speed)
     limit = torque_limit(state.shaft_speed, tp.p_max, ctrl.thrust_gains.q_max, smooth=ctrl.smooth)
     saturated = _smooth_flag(jnp.abs(q_motor) - 0.999 * limit, ctrl.smooth)
@@ -357,6 +410,10 @@ def closed_loop_rhs(
         if part == "all":
             wire_force = tip_force
         extra.update(tip_position=tip_pos, tip_force=tip_force, tension=tensions)
+    if part != "all":
+        # The drives' rate feedback −K_d q̇_c is stiff (see `joint_damping`): the stiff part
+        # holds it, so the explicit part adds it back here.
+        drives = drives + joint_damping(crane, n - 6) * omega[6:]
     if isinstance(crane, CraneController):
         # What the drives deliver includes the load feed-forward of the measured tip load.
         load = ports.tip_quasi_force(kin, extra["tip_force"])[6:] if plant.wire is not None else 0.0
@@ -407,6 +464,23 @@ def closed_loop_rhs(
     return d_state, signals
 
 
+def joint_damping(crane, k: int) -> Float[Array, " k"]:
+    """The crane drives' rate-feedback gains (k,) [N·m·s/rad]: K_d of a `CraneController`,
+    the damping of a `JointHold`, zero without drives.
+
+    Why it is singled out: the drives are tuned on the joints' vessel-fixed inertia, but a
+    joint on the floating vessel has a smaller effective inertia, so −K_d q̇_c puts a real
+    eigenvalue near −21 s⁻¹ on the reference crane, five times faster than anything else
+    of the explicit part. An explicit stage would be limited by it to steps of ≈ 0.15 s;
+    the IMEX solver takes it implicitly (`vesselsim.solver`).
+    """
+    if isinstance(crane, CraneController):
+        return crane.gains.kd
+    if isinstance(crane, JointHold):
+        return crane.damping
+    return jnp.zeros(k)
+
+
 def closed_loop_vector_field(t, state, loop: ClosedLoop, part: str = "all"):
     """diffrax vector field of the DP closed loop (`part` as in `closed_loop_rhs`)."""
     return closed_loop_rhs(t, state, loop, part)[0]
@@ -418,23 +492,18 @@ def closed_loop_explicit_field(t, state, loop: ClosedLoop):
 
 
 def closed_loop_stiff_field(t, state, loop: ClosedLoop):
-    """The stiff part of the IMEX split: the wire element forces on the nodes (with ẋ = v)
-    and on the crane tip, with the drives' load feed-forward. Zero for every other state."""
-    plant, hydro = loop.plant, loop.plant.hydro
-    kin = _kinematics(loop, state, momentum_rate=False)
-    d_wire, force = tip_wire_derivative(
-        plant.wire,
-        state.wire,
-        kin.tip.position,
-        kin.tip_velocity_ned,
-        loop.env.current,
-        hydro.rho,
-        hydro.g,
-        part="stiff",
-    )
-    tau = ports.tip_quasi_force(kin, force, _feedforward(loop.crane))
-    zeros = jax.tree_util.tree_map(jnp.zeros_like, state)
-    return eqx.tree_at(lambda s: (s.p, s.wire), zeros, (tau, d_wire))
+    """The stiff part of the IMEX split, `closed_loop_rhs` minus its explicit part: the
+    wire element forces on the nodes (with ẋ = v) and on the crane tip (net of the drives'
+    load feed-forward), the drives' rate feedback −K_d q̇_c (`joint_damping`) and the
+    thrusters' shaft and duct-flow rates (`thruster_local_derivative`).
+
+    As a difference of two full evaluations it is the reference form of the split, for
+    diffrax's own IMEX solvers; `vesselsim.solver.WireIMEX` evaluates the same terms
+    through their ports.
+    """
+    full = closed_loop_rhs(t, state, loop)[0]
+    explicit = closed_loop_rhs(t, state, loop, "explicit")[0]
+    return jax.tree_util.tree_map(jnp.subtract, full, explicit)
 
 
 # --- Statics and the initial state --------------------------------------------------

@@ -204,6 +204,15 @@ def _unit(d: Float[Array, "n 3"]) -> tuple[Float[Array, " n"], Float[Array, "n 3
     return length, jnp.where((length > _L_MIN)[:, None], d / safe[:, None], 0.0)
 
 
+def _tension(params: WireParams, delta, delta_dot, smooth: bool):
+    """T [N] of elements with elongation δ [m] and rate δ̇ [m/s] (any shape), unscaled."""
+    k, c = params.element_stiffness, params.element_damping
+    if smooth:
+        x = delta / SLACK_WIDTH
+        return k * SLACK_WIDTH * jax.nn.softplus(x) + c * delta_dot * jax.nn.sigmoid(x)
+    return jnp.where(delta > 0.0, k * delta + c * delta_dot, 0.0)
+
+
 def _elements(params: WireParams, pos, vel, top_pos, top_vel, smooth: bool | None):
     """Element unit vectors (N_e, 3), elongations, elongation rates and tensions (N_e,)."""
     smooth = params.smooth if smooth is None else smooth
@@ -212,14 +221,35 @@ def _elements(params: WireParams, pos, vel, top_pos, top_vel, smooth: bool | Non
     length, u = _unit(nodes[1:] - nodes[:-1])
     delta = length - params.element_length
     delta_dot = jnp.sum(u * (nvel[1:] - nvel[:-1]), axis=-1)
-    k, c = params.element_stiffness, params.element_damping
-    if smooth:
-        x = delta / SLACK_WIDTH
-        tension = k * SLACK_WIDTH * jax.nn.softplus(x) + c * delta_dot * jax.nn.sigmoid(x)
-    else:
-        taut = delta > 0.0
-        tension = jnp.where(taut, k * delta + c * delta_dot, 0.0)
-    return u, delta, delta_dot, tension
+    return u, delta, delta_dot, _tension(params, delta, delta_dot, smooth)
+
+
+def element_pull(
+    params: WireParams, d: Float[Array, "3"], dv: Float[Array, "3"], *, smooth: bool | None = None
+) -> Float[Array, "3"]:
+    """T u [N] of one element with end-to-end vector d = x_i − x_(i−1) [m] and relative
+    velocity dv = ẋ_i − ẋ_(i−1) [m/s], NED: the pull on node i−1 (−T u on node i), not
+    scaled by `attached`. The per-element law of `_elements`, for structured Jacobians:
+    the element forces of the chain depend on (d, dv) of their element alone."""
+    smooth = params.smooth if smooth is None else smooth
+    length, u = _unit(d[None, :])
+    delta = length[0] - params.element_length
+    delta_dot = u[0] @ dv
+    return _tension(params, delta, delta_dot, smooth) * u[0]
+
+
+def elastic_loads(
+    params: WireParams, pos, vel, top_pos, top_vel, rho=RHO_WATER
+) -> tuple[Float[Array, "n 3"], Float[Array, "3"], Float[Array, " n"]]:
+    """(a, F, m): the elastic and damping accelerations of nodes 1..N_e (N_e, 3) [m/s²], the
+    force of element 1 on the tip F (3,) [N] and the node inertias m (N_e,) [kg] (dry and
+    wet added mass), from one pass over the elements; NED; scaled by `attached`. The stiff
+    part of the wire on the tip port (`wire_derivative(part="stiff")` and `top_force`)."""
+    u, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, None)
+    pull = tension[:, None] * u
+    force = -pull + jnp.concatenate([pull[1:], jnp.zeros((1, 3))], axis=0)
+    mass = node_properties(params, pos, rho)[4]
+    return params.attached * force / mass[:, None], params.attached * pull[0], mass
 
 
 def element_tensions(

@@ -1,5 +1,7 @@
 """Thrust allocation τ_c = H T_c over (surge, sway, yaw) (MODEL.md §10, eq. 81)."""
 
+import itertools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -8,6 +10,7 @@ import pytest
 
 from vesselsim.control.allocation import (
     ThrustAllocation,
+    _weighted_solve,
     allocate,
     allocate_saturated,
     allocation_matrix,
@@ -152,6 +155,199 @@ def test_no_retrace_on_new_numbers(redundant):
     for w, tau in ((1.0, FEASIBLE[0]), (2.0, FEASIBLE[1])):
         new = ThrustAllocation.from_thrusters(th, weights=jnp.full(5, w), t_max=alloc.t_max)
         solve(new, jnp.asarray(tau))
+
+
+# --- The Gram solve without LAPACK --------------------------------------------------
+
+weighted_solve = jax.jit(_weighted_solve)
+
+
+def lstsq_allocation(H, w_inv, tau):
+    """numpy's answer: T = W^-½ s, s the minimum-norm least-squares solution of A s = τ with
+    A = H W^-½ over the free thrusters (w_inv > 0); removed thrusters get 0."""
+    free = w_inv > 0
+    T = np.zeros(H.shape[1])
+    if free.any():
+        root = np.sqrt(w_inv[free])
+        T[free] = root * np.linalg.lstsq(H[:, free] * root[None, :], tau, rcond=None)[0]
+    return T
+
+
+def pinv_allocation(H, w_inv, tau):
+    """The formula the allocation had before, with numpy's pseudo-inverse of the Gram matrix."""
+    gram = (H * w_inv[None, :]) @ H.T
+    return w_inv * (H.T @ (np.linalg.pinv(gram, rtol=1e-10, hermitian=True) @ tau))
+
+
+def free_rank(H, w_inv):
+    free = w_inv > 0
+    return int(np.linalg.matrix_rank(H[:, free])) if free.any() else 0
+
+
+def test_weighted_solve_with_all_thrusters_free_is_the_pseudo_inverse(redundant):
+    _, alloc = redundant
+    H = np.asarray(alloc.matrix)
+    rng = np.random.default_rng(5)
+    for tau in random_taus(10, 6):
+        w_inv = rng.uniform(0.2, 5.0, 5)
+        T = np.asarray(weighted_solve(alloc.matrix, jnp.asarray(w_inv), jnp.asarray(tau)))
+        np.testing.assert_allclose(T, pinv_allocation(H, w_inv, tau), rtol=1e-10, atol=1e-6)
+        np.testing.assert_allclose(H @ T, tau, rtol=1e-10, atol=1e-5)
+
+
+def test_removed_thrusters_give_numpys_least_squares(redundant):
+    """Every subset of free thrusters, rank 0 to 3: one or two free thrusters, the two
+    parallel mains, the two parallel tunnels (rank 1) or none at all."""
+    _, alloc = redundant
+    H = np.asarray(alloc.matrix)
+    rng = np.random.default_rng(7)
+    ranks = set()
+    for k in range(6):
+        for free in itertools.combinations(range(5), k):
+            for tau in random_taus(4, k):
+                w_inv = np.zeros(5)
+                w_inv[list(free)] = rng.uniform(0.2, 5.0, k)
+                T = np.asarray(weighted_solve(alloc.matrix, jnp.asarray(w_inv), jnp.asarray(tau)))
+                expected = lstsq_allocation(H, w_inv, tau)
+                rank = free_rank(H, w_inv)
+                ranks.add(rank)
+                tol = 1e-10 if rank == 3 else 1e-6
+                scale = max(np.abs(expected).max(), 1.0)
+                np.testing.assert_allclose(T, expected, rtol=0, atol=tol * scale)
+                np.testing.assert_allclose(T, pinv_allocation(H, w_inv, tau), atol=tol * scale)
+                assert np.all(T[w_inv == 0] == 0)
+    assert ranks == {0, 1, 2, 3}
+
+
+def random_layout(rng, m):
+    angle = rng.uniform(0, 2 * np.pi, m)
+    r = rng.uniform(-50, 50, (m, 2))
+    u = np.stack([np.cos(angle), np.sin(angle)])
+    return np.stack([u[0], u[1], r[:, 0] * u[1] - r[:, 1] * u[0]])
+
+
+def test_least_squares_on_random_layouts():
+    """Random layouts of 3–6 thrusters, random free subsets (some with two parallel free
+    thrusters), Gram matrices conditioned up to about 1e6 on their range."""
+    rng = np.random.default_rng(8)
+    worst = {}
+    checked = 0
+    while checked < 150:
+        m = int(rng.integers(3, 7))
+        H = random_layout(rng, m)
+        k = int(rng.integers(1, m + 1))
+        chosen = rng.choice(m, k, replace=False)
+        w_inv = np.zeros(m)
+        w_inv[chosen] = rng.uniform(0.2, 5.0, k)
+        if k >= 2 and rng.uniform() < 0.3:
+            H[:, chosen[1]] = H[:, chosen[0]] * np.array([1.0, 1.0, rng.choice([1.0, 1.3])])
+        a = H[:, w_inv > 0] * np.sqrt(w_inv[w_inv > 0])[None, :]
+        sv = np.linalg.svd(a, compute_uv=False)
+        if sv[sv > 1e-8 * sv[0]].min() < 1e-3 * sv[0]:
+            continue  # so ill-posed that numpy's answer itself hinges on its cut-off
+        tau = rng.normal(size=3) * np.array([3e5, 3e5, 1e7])
+        T = np.asarray(weighted_solve(jnp.asarray(H), jnp.asarray(w_inv), jnp.asarray(tau)))
+        expected = lstsq_allocation(H, w_inv, tau)
+        rank = free_rank(H, w_inv)
+        err = np.abs(T - expected).max() / np.abs(expected).max()
+        worst[rank] = max(worst.get(rank, 0.0), err)
+        checked += 1
+    assert worst[3] < 1e-9, worst
+    assert max(worst.get(1, 0.0), worst.get(2, 0.0)) < 1e-5, worst
+
+
+def test_no_free_thruster_gives_zero_and_finite_gradients(redundant):
+    _, alloc = redundant
+    tau = jnp.asarray(FEASIBLE[1])
+    w_inv = jnp.zeros(5)
+    assert np.all(np.asarray(weighted_solve(alloc.matrix, w_inv, tau)) == 0)
+    g = jax.jit(jax.grad(lambda w, t: jnp.sum(_weighted_solve(alloc.matrix, w, t)), (0, 1)))
+    assert all(np.all(np.isfinite(x)) for x in g(w_inv, tau))
+
+
+def numpy_saturated(H, weights, t_max, tau):
+    """The exact saturating allocation, written out in numpy (pseudo-inverse by lstsq)."""
+    m = H.shape[1]
+    free, fixed = np.ones(m, dtype=bool), np.zeros(m)
+    thrust = lstsq_allocation(H, 1.0 / weights, tau)
+    for _ in range(m):
+        over = free & (np.abs(thrust) > t_max)
+        fixed = np.where(over, np.sign(thrust) * t_max, fixed)
+        free &= ~over
+        rest = lstsq_allocation(H, np.where(free, 1.0 / weights, 0.0), tau - H @ fixed)
+        thrust = np.where(free, rest, fixed)
+    return np.clip(thrust, -t_max, t_max)
+
+
+@pytest.mark.parametrize("layout_name", ["reference", "redundant"])
+def test_exact_saturation_matches_numpy(redundant, layout_name):
+    if layout_name == "reference":
+        alloc = ThrustAllocation.from_thrusters(reference_thrusters(), t_max=[3e5, 3e5, 1.5e5])
+    else:
+        alloc = redundant[1]
+    H, w, t_max = (np.asarray(x) for x in (alloc.matrix, alloc.weights, alloc.t_max))
+    solve = jax.jit(allocate_saturated)
+    removed = 0
+    for tau in random_taus(40, 9) * 2.0:  # most of them saturate one thruster or more
+        T = np.asarray(solve(alloc, jnp.asarray(tau)))
+        expected = numpy_saturated(H, w, t_max, tau)
+        removed += int(np.any(np.abs(expected) >= t_max))
+        np.testing.assert_allclose(T, expected, rtol=0, atol=1e-6 * t_max.max())
+    assert removed > 20
+
+
+def objective(alloc, tau, smooth):
+    return jnp.sum(allocate_saturated(alloc, tau, smooth=smooth) ** 2) / 1e10
+
+
+objective_value = jax.jit(objective, static_argnames="smooth")
+objective_grad = jax.jit(jax.grad(objective, argnums=1), static_argnames="smooth")
+
+
+def central_difference_check(alloc, tau, smooth, rtol, step=1e-6):
+    """jax.grad against fourth-order central differences (the reweighted allocation curves
+    sharply near the limits: second-order differences at this step are off by ≈ 1e-5)."""
+    g = objective_grad(alloc, tau, smooth=smooth)
+    f = lambda t: objective_value(alloc, t, smooth=smooth)
+    h = step * float(jnp.abs(tau).max())
+    for k in range(3):
+        e = jnp.zeros(3).at[k].set(h)
+        fd = (8 * (f(tau + e) - f(tau - e)) - (f(tau + 2 * e) - f(tau - 2 * e))) / (12 * h)
+        np.testing.assert_allclose(g[k], fd, rtol=rtol, atol=1e-14)
+
+
+def test_exact_saturation_gradient_with_removed_thrusters(redundant):
+    """Between switches of the free set the exact variant is smooth; its gradient there runs
+    through the damped Gram solve with thrusters removed."""
+    _, alloc = redundant
+    alloc = ThrustAllocation(alloc.matrix, jnp.array([1.0, 2.0, 1.0, 1.0, 1.0]), alloc.t_max)
+    tau = jnp.array([1e5, 5e5, 5e6])
+    T = np.asarray(jax.jit(allocate_saturated)(alloc, tau))
+    # Port main, bow tunnel and oblique thruster at their limits; the starboard main and the
+    # stern tunnel, free, cannot meet the rest: a least-squares best effort.
+    t_max = np.asarray(alloc.t_max)
+    np.testing.assert_array_equal(np.abs(T) >= t_max * (1 - 1e-12), [1, 0, 1, 0, 1])
+    assert np.all(np.abs(T[[1, 3]]) < 0.97 * t_max[[1, 3]])  # away from a switch
+    assert np.linalg.norm(np.asarray(alloc.matrix) @ T - np.asarray(tau)) > 1e3
+    # T is affine in τ for a fixed free set, so a long step (500 N) is exact and beats rounding.
+    central_difference_check(alloc, tau, smooth=False, rtol=1e-7, step=1e-4)
+
+
+@pytest.mark.parametrize("tau", [[-2e6, 5e5, -3e7], [0.0, 1e6, 0.0], [2e5, 3e5, 5e6]])
+def test_smooth_gradient_where_reweighting_starves_thrusters(redundant, tau):
+    _, alloc = redundant
+    central_difference_check(alloc, jnp.asarray(tau), smooth=True, rtol=1e-5)
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+def test_no_lapack_in_the_batched_allocation(redundant, smooth):
+    """Batched LAPACK kernels can deadlock jaxlib 0.10.x's CPU runtime (vesselsim.linalg)."""
+    _, alloc = redundant
+    for a in (alloc, ThrustAllocation.from_thrusters(reference_thrusters())):
+        batched = jax.vmap(lambda t, a=a: allocate_saturated(a, t, smooth=smooth))
+        hlo = jax.jit(batched).lower(jnp.asarray(random_taus(4, 0))).as_text().lower()
+        for name in ("lapack", "getrf", "syevd", "gesdd", "potrf"):
+            assert name not in hlo, name
 
 
 # --- Singular layouts and bad input --------------------------------------------------

@@ -17,6 +17,7 @@ from vesselsim.constants import GRAVITY
 from vesselsim.control.crane import (
     CraneControlParams,
     check_crane_reference,
+    crane_acceleration,
     crane_control_derivative,
     crane_control_torque,
     crane_dynamics,
@@ -201,6 +202,18 @@ def test_coriolis_vanishes_at_rest_is_quadratic_and_matches_lagrangian():
     np.testing.assert_allclose(c1, b_dot @ w_c - grad_t, rtol=1e-10, atol=1e-8)
     # Passivity: ωᵀ (Ḃ − 2C) ω = 0.
     np.testing.assert_allclose(w_c @ (b_dot @ w_c) - 2 * w_c @ c1, 0.0, atol=1e-8)
+
+
+def test_crane_acceleration_is_the_euler_lagrange_plant():
+    """ω̇_c of `crane_acceleration` (Newton–Euler model, Cholesky solve) against the
+    Euler–Lagrange plant above, at rest and moving, under a joint torque."""
+    accel = jax.jit(lambda q, w, tau: crane_acceleration(MB, q, w, tau, GRAVITY))
+    plant = jax.jit(lagrange_acceleration)
+    q_c = Q_START + jnp.array([0.3, 0.1, -0.2])
+    tau = jnp.array([2e4, 6e5, 1e5])
+    for w_c in (jnp.zeros(K), jnp.array([0.2, -0.1, 0.3])):
+        expected = plant(q_c, w_c, tau)
+        np.testing.assert_allclose(accel(q_c, w_c, tau), expected, rtol=1e-10, atol=1e-12)
 
 
 # --- (b) closed loop with exact model knowledge --------------------------------------------

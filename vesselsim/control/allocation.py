@@ -20,6 +20,7 @@ from jaxtyping import Array, Float
 
 from .. import _validation as check
 from ..constants import RHO_WATER
+from ..linalg import solve3
 from ..thrusters import ThrusterParams, bollard_point
 from .saturation import saturate_rational
 
@@ -109,24 +110,84 @@ class ThrustAllocation(eqx.Module):
         return cls(allocation_matrix(thrusters), weights, t_max)
 
 
+# Damping of the Gram solve, relative to its trace, and the refinement steps after it.
+GRAM_DAMPING = 1e-9
+GRAM_REFINEMENTS = 3
+
+
+# Scalar 3×3 Cholesky and substitution. `linalg.cholesky` would do, but its row-by-row
+# scatters give about three times the HLO, and the solve runs four times in each round
+# of an allocation, inside every closed-loop program: it shows in compile times.
+def _cholesky3(a):
+    """(l00, l10, l20, l11, l21, l22) of the lower factor L, A = L Lᵀ, for an SPD 3×3 A."""
+    l00 = jnp.sqrt(a[0, 0])
+    l10, l20 = a[1, 0] / l00, a[2, 0] / l00
+    l11 = jnp.sqrt(a[1, 1] - l10 * l10)
+    l21 = (a[2, 1] - l20 * l10) / l11
+    l22 = jnp.sqrt(a[2, 2] - l20 * l20 - l21 * l21)
+    return l00, l10, l20, l11, l21, l22
+
+
+def _cholesky3_solve(factor, b):
+    """x with L Lᵀ x = b, L from `_cholesky3`."""
+    l00, l10, l20, l11, l21, l22 = factor
+    z0 = b[0] / l00
+    z1 = (b[1] - l10 * z0) / l11
+    z2 = (b[2] - l20 * z0 - l21 * z1) / l22
+    x2 = z2 / l22
+    x1 = (z1 - l21 * x2) / l11
+    x0 = (z0 - l10 * x1 - l20 * x2) / l00
+    return jnp.stack([x0, x1, x2])
+
+
 def _weighted_solve(matrix, w_inv, tau):
-    """W⁻¹ Hᵀ (H W⁻¹ Hᵀ)⁺ τ; w_inv = 0 removes a thruster (then a least-squares best effort)."""
+    """W⁻¹ Hᵀ (H W⁻¹ Hᵀ)⁺ τ; w_inv = 0 removes a thruster (then a least-squares best effort).
+
+    The Gram matrix G = H W⁻¹ Hᵀ is symmetric PSD, singular when fewer than three
+    independent thrusters stay free. Every least-squares solution y of G y ≈ τ gives the
+    same T = W⁻¹ Hᵀ y (G and W⁻¹ Hᵀ share their null space), so no pseudo-inverse is
+    needed, only a solve that keeps null directions finite: iterated Tikhonov,
+    y₀ = (G + εI)⁻¹ τ, then GRAM_REFINEMENTS times y ← y + (G + εI)⁻¹ (τ − G y), with
+    ε = δ tr G, δ = GRAM_DAMPING.
+    An eigenvalue λ of G passes with the factor 1 − (ε/(λ + ε))⁴: within 1e-17 of 1 for
+    the reference layout (λ_min ≈ 2e-5 tr G), i.e. the exact weighted pseudo-inverse, and
+    a smooth cut-off below ε, where pinv (rtol 1e-10) cut hard. Smooth in G, so gradients of
+    the smooth variant stay finite when reweighting starves a thruster.
+
+    Why not a closed-form pseudo-inverse of the PSD 3×3: it needs the eigenvectors and a
+    rank decision, discontinuous, and ill-defined (NaN derivatives) at repeated
+    eigenvalues. Why not `inv3` of G + εI: adjugate over determinant loses about 1/δ² in
+    relative accuracy when G is nearly rank one (errors of 1e-3 to 1e2 of max |T| with one
+    free thruster at δ = 1e-9), and an explicit inverse from the Cholesky factor still
+    loses the rank-two cases (errors ≈ 1e-2). Cholesky and substitution are backward stable, leak
+    ≈ 1e-16/δ into T, and call no LAPACK (batched LAPACK can deadlock jaxlib 0.10.x's CPU
+    runtime, see `linalg`). Against numpy's least squares, δ = 1e-9 with three
+    refinements stays within ≈ 1e-6 of max |T| with one or two independent free thrusters
+    and ≈ 1e-11 with three, for G conditioned up to 1e6 (tests/control/test_allocation.py).
+    """
     gram = (matrix * w_inv[None, :]) @ matrix.T
-    y = jnp.linalg.pinv(gram, rtol=1e-10, hermitian=True) @ tau
+    trace = jnp.trace(gram)
+    # No free thruster: any finite y gives T = 0, so avoid dividing by a zero damping.
+    damping = jnp.where(trace > 0, GRAM_DAMPING * trace, 1.0)
+    factor = _cholesky3(gram + damping * jnp.eye(3, dtype=gram.dtype))
+    y = _cholesky3_solve(factor, tau)
+    for _ in range(GRAM_REFINEMENTS):
+        y = y + _cholesky3_solve(factor, tau - gram @ y)
     return w_inv * (matrix.T @ y)
 
 
 def allocate(alloc: ThrustAllocation, tau_c: Float[Array, "3"]) -> Float[Array, " m"]:
     """T_c (m,) [N] with H T_c = τ_c, ignoring thrust limits (eq. 81).
 
-    m = 3: T_c = H⁻¹ τ_c. m > 3: the weighted pseudo-inverse W⁻¹Hᵀ(HW⁻¹Hᵀ)⁻¹ τ_c.
+    m = 3: T_c = H⁻¹ τ_c. m > 3: the weighted pseudo-inverse W⁻¹Hᵀ(HW⁻¹Hᵀ)⁻¹ τ_c. Both
+    are closed-form 3×3 solves (rank H = 3 and w > 0 are checked at construction).
     """
     matrix = alloc.matrix
     if matrix.shape[1] == 3:
-        return jnp.linalg.solve(matrix, tau_c)
+        return solve3(matrix, tau_c)
     w_inv = 1.0 / alloc.weights
     gram = (matrix * w_inv[None, :]) @ matrix.T
-    return w_inv * (matrix.T @ jnp.linalg.solve(gram, tau_c))
+    return w_inv * (matrix.T @ solve3(gram, tau_c))
 
 
 def allocate_saturated(

@@ -5,11 +5,15 @@ The crane is modelled, for control, with the vessel held fixed at the origin and
 
     B_c(q_c) ω̇_c + C_c(q_c, ω_c) ω_c + g_c(q_c) = τ_c            (k joints)
 
-B_c, C_c ω_c and g_c are not written by hand: they are the joint rows of the multibody
-IC-field of MODEL.md §3–4 (`vesselsim.multibody`). With the vessel rows constrained
-(ω̇_v = 0, their constraint forces discarded), the joint rows of B ω̇ = f_p + τ − Ḃ ω give
+B_c, C_c ω_c and g_c are not written by hand: they come from the multibody IC-field of
+MODEL.md §3–4 (`vesselsim.multibody`). With the vessel rows constrained (ω̇_v = 0, their
+constraint forces discarded), the joint rows of B ω̇ = f_p + τ − Ḃ ω give
 
-    B_c = B[6:, 6:],   C_c ω_c = (Ḃ ω)[6:] − f_p[6:],   g_c = ∂V/∂q_c = −(gravity quasi-force)[6:].
+    B_c = B[6:, 6:],   C_c ω_c = (Ḃ ω)[6:] − f_p[6:],   g_c = ∂V/∂q_c = −(gravity quasi-force)[6:],
+
+which are B's joint block (composite-rigid-body algorithm) and the Newton–Euler pass of
+the fixed-base crane with zero joint accelerations (`multibody.fixed_base_bias`):
+C_c ω_c + g_c is that pass with gravity, C_c ω_c the same pass without.
 
 The controller (MODEL.md eq. 110), with the reference (q_cd, q̇_cd, q̈_cd) from the crane
 reference model (eq. 99, `reference_filter.crane_reference_filter`):
@@ -28,15 +32,22 @@ angles [rad] (revolute) or [m] (prismatic), torques [N·m] (or forces [N]).
 from __future__ import annotations
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _validation as check
 from ..constants import GRAVITY
-from ..multibody import Multibody, mass_matrix
-from ..ports import Kinematics, kinematics
+from ..linalg import spd_solve
+from ..multibody import (
+    Multibody,
+    chain_in_frames,
+    composite_inertia,
+    fixed_base_bias,
+    link_frames,
+    mass_matrix,
+)
+from ..ports import Kinematics
 from .reference_filter import (
     ReferenceFilterParams,
     ReferenceOutput,
@@ -86,22 +97,30 @@ def crane_dynamics(
         (k,) Coriolis/centripetal torques C_c ω_c = (Ḃ ω − f_p)[joints] [N·m] and the (k,)
         gravity torques g_c = ∂V/∂q_c [N·m], all from `vesselsim.multibody` at
         q = [0₆, q_c], ω = [0₆, ω_c]. The crane then obeys B_c ω̇_c + C_c ω_c + g_c = τ_c.
+        (For prismatic joints read kg for kg·m² and N for N·m.)
     """
     q_c = _check_joint_vector(mb, "q_c", q_c)
     omega_c = _check_joint_vector(mb, "omega_c", omega_c)
-    # The port step at the vessel-fixed pose; ω_c is passed as given, so p is not needed.
-    kin = kinematics(mb, jnp.zeros((mb.n, mb.n)), _vessel_fixed(mb, q_c), jnp.zeros(mb.n))
-    return crane_dynamics_from_kinematics(mb, kin, g, omega_c)
+    chain = chain_in_frames(mb, link_frames(mb, _vessel_fixed(mb, q_c)))
+    return _crane_model(composite_inertia(chain)[6:, 6:], chain, omega_c, g)
+
+
+def _crane_model(b_c, chain, omega_c, g):
+    """(B_c, C_c ω_c, g_c) from B's joint block and the chain: the one implementation
+    that `crane_dynamics` and `crane_dynamics_from_kinematics` share."""
+    coriolis, gravity = fixed_base_bias(chain, omega_c, g)
+    return b_c, coriolis, gravity
 
 
 def crane_acceleration(mb: Multibody, q_c, omega_c, tau_c, g=GRAVITY) -> Float[Array, " k"]:
     """ω̇_c (k,) of the isolated crane under joint torques `tau_c` (k,) [N·m], gravity on.
 
-    Solves B_c ω̇_c = τ_c − C_c ω_c − g_c (vessel held fixed at the origin, upright).
+    Solves B_c ω̇_c = τ_c − C_c ω_c − g_c (vessel held fixed at the origin, upright) by
+    an unrolled Cholesky (B_c is SPD; batched LAPACK under vmap can deadlock the CPU runtime).
     """
     b_c, c_omega, g_c = crane_dynamics(mb, q_c, omega_c, g)
     tau_c = _check_joint_vector(mb, "tau_c", tau_c)
-    return jnp.linalg.solve(b_c, tau_c - c_omega - g_c)
+    return spd_solve(b_c, tau_c - c_omega - g_c)
 
 
 def _ordered_limits(name, upper, params) -> None:
@@ -299,24 +318,16 @@ def crane_dynamics_from_kinematics(
     """`crane_dynamics` at the plant's own joint angles and rates (or the joint rates
     `omega_c` (k,) given), from the port step.
 
-    In vessel body axes B(q) depends on the joint coordinates alone, so the vessel-fixed
-    model of eq. 100–109 shares the plant's link frames, CG Jacobians and B: B_c is B's
-    joint block, C_c ω_c = (Ḃ ω̃ − f_p(ω̃))[joints] with ω̃ = [0₆, ω_c] from B's tangent map
-    (at the upright pose β = I and f_p's joint rows are ½ ∂(ω̃ᵀ B ω̃)/∂q_c), and g_c the
-    joint rows of the weights' quasi-force on an upright vessel. No second walk of the chain.
+    In vessel body axes B(q) and the `Chain` depend on the joint coordinates alone, so the
+    vessel-fixed model of eq. 100–109 shares the plant's: B_c is B's joint block
+    (`kin.inertia[6:, 6:]`, the added mass acts on the vessel block only) and C_c ω_c, g_c
+    the fixed-base Newton–Euler pass over `kin.chain` (`multibody.fixed_base_bias`). No
+    second walk of the chain.
+
+    Returns (B_c (k, k) [kg·m²], C_c ω_c (k,) [N·m], g_c (k,) [N·m]), as `crane_dynamics`.
     """
     omega_c = kin.omega[6:] if omega_c is None else omega_c
-    omega_v = jnp.concatenate([jnp.zeros(6), omega_c])
-    b_dot_omega = kin.inertia_tangent(omega_v) @ omega_v
-    (half_grad,) = jax.linear_transpose(kin.inertia_tangent, kin.q)(
-        0.5 * jnp.outer(omega_v, omega_v)
-    )
-    coriolis = (b_dot_omega - half_grad)[6:]
-    masses = jnp.stack([mb.body(i).mass for i in range(mb.n_joints + 1)])
-    down = jnp.array([0.0, 0.0, 1.0])  # upright: body z is down
-    weights = masses[:, None] * g * down[None, :]
-    gravity = -jnp.einsum("bin,bi->n", kin.cg[:, 0:3, :], weights)[6:]
-    return kin.inertia[6:, 6:], coriolis, gravity
+    return _crane_model(kin.inertia[6:, 6:], kin.chain, omega_c, g)
 
 
 def _within_limits(name, setpoint, crane) -> None:

@@ -1,10 +1,11 @@
-"""The case study of MODEL.md §13: the DP manoeuvre, loaded and unloaded, in one batch.
+"""The case study of MODEL.md §13: the DP manoeuvre, loaded and unloaded.
 
 Both cases use the same controllers (DP, observer, thrust control and crane drives), tuned
 on the unloaded vessel. They differ only in the wire's `attached` leaf (1 loaded, 0
-unloaded) and in their initial static pose, so they run as one `vmap` batch: one compiled
-IMEX solve advancing both. The payload and wire are parameters (`PayloadParams`,
-`WireParams`): `run_case_study(payload=..., wire_length=...)`.
+unloaded) and in their initial static pose. Each case is its own solve, one after the
+other (they share one compilation), with its own steps and real-time factor: an adaptive
+solve of a vmap batch takes the smallest step of any member. The payload and wire are
+parameters (`PayloadParams`, `WireParams`): `run_case_study(payload=..., wire_length=...)`.
 """
 
 from __future__ import annotations
@@ -132,33 +133,38 @@ def run_case_study(
         inertia = joint_inertia(models[0].multibody, crane.setpoint)
         crane = apply_crane_design(crane_design, crane, inertia)
     states = [initial_closed_loop_state(m, dp, None, crane) for m in models]
-    stack = lambda *xs: jnp.stack(xs)  # noqa: E731
-    model_b = jax.tree_util.tree_map(stack, *models)
-    state_b = jax.tree_util.tree_map(stack, *states)
-    model_b, env, dp, state_b, crane = canonical((model_b, env, dp, state_b, crane))
-
     ts = jnp.arange(0.0, duration + dt / 2, dt)
     tol = jnp.asarray([rtol, atol])
     # Chosen here from the concrete rtol: inside the solve it is an array leaf.
     solver = default_solver(models[0], rtol)
 
-    def solve(s, t):
-        return _solve_batch(model_b, env, dp, s, t, crane, tol, solver)
-
-    times = []
+    # One case per solve: in a vmapped adaptive solve every case would take the smallest
+    # step of any (the unloaded case needs a quarter of the loaded case's steps).
+    per_case, steps, timing = {}, {}, {}
     start = time.perf_counter()
-    joined = run_in_chunks(
-        solve, state_b, ts, progress=progress, most=30, batched=True, timings=times
-    )
+    for case, model, state in zip(cases, models, states, strict=True):
+        model, env_c, dp_c, state, crane_c = canonical((model, env, dp, state, crane))
+
+        def solve(s, t, model=model, env_c=env_c, dp_c=dp_c, crane_c=crane_c):
+            return _solve_case(model, env_c, dp_c, s, t, crane_c, tol, solver)
+
+        times = []
+        tick = time.perf_counter()
+        run = run_in_chunks(solve, state, ts, progress=progress, most=30, timings=times)
+        wall = time.perf_counter() - tick
+        # Equal chunks share one compilation: the first chunk's extra time is the compile.
+        compile_time = times[0] - float(np.median(times[1:])) if len(times) > 1 else float("nan")
+        stepping = wall - max(compile_time, 0.0) if np.isfinite(compile_time) else wall
+        per_case[case] = jax.tree_util.tree_map(np.asarray, run)
+        steps[case] = int(np.asarray(run.num_steps))
+        timing[case] = dict(
+            wall_time_s=wall,
+            compile_time_s=compile_time,
+            stepping_time_s=stepping,
+            real_time_factor=float(duration) / stepping,
+        )
     wall = time.perf_counter() - start
-    # Equal chunks share one compilation: the first chunk's extra time is the compile.
-    count = len(times)
-    compile_time = times[0] - float(np.median(times[1:])) if count > 1 else float("nan")
-    per_case = {
-        c: jax.tree_util.tree_map(lambda x, i=i: np.asarray(x[i]), joined)
-        for i, c in enumerate(cases)
-    }
-    steps = {c: int(np.asarray(joined.num_steps)[i]) for i, c in enumerate(cases)}
+    stepping_total = sum(t["stepping_time_s"] for t in timing.values())
     info = dict(
         cases=list(cases),
         duration_s=float(duration),
@@ -173,34 +179,25 @@ def run_case_study(
         rtol=float(rtol),
         atol=float(atol),
         wall_time_s=wall,
-        compile_time_s=compile_time,
-        real_time_factor=float(duration) * len(cases) / (wall - max(compile_time, 0.0)),
+        compile_time_s=float(sum(max(t["compile_time_s"], 0.0) for t in timing.values())),
+        real_time_factor=float(duration) * len(cases) / stepping_total,
         steps=steps,
+        per_case=timing,
         jax_version=jax.__version__,
         backend=jax.default_backend(),
     )
     summary = {c: summarise(per_case[c], loaded=(c == "loaded"), dt=dt) for c in cases}
     for c in cases:
-        summary[c].update(
-            wall_time_s=wall,
-            compile_time_s=compile_time,
-            real_time_factor=info["real_time_factor"],
-            solver=info["solver"],
-            steps=steps[c],
-        )
+        summary[c].update(timing[c], solver=info["solver"], steps=steps[c])
     return CaseStudyResult(per_case, summary, info, dp, crane)
 
 
 @eqx.filter_jit
-def _solve_batch(models, env, dp, states, ts, crane, tol, solver):
-    """`solve_closed_loop` vmapped over the cases (models and initial states)."""
-
-    def one(model, state):
-        return solve_closed_loop(
-            model, env, dp, state, ts, crane, solver=solver, rtol=tol[0], atol=tol[1]
-        )
-
-    return jax.vmap(one)(models, states)
+def _solve_case(model, env, dp, state, ts, crane, tol, solver):
+    """`solve_closed_loop` of one case, tolerances as array leaves (one compilation for any)."""
+    return solve_closed_loop(
+        model, env, dp, state, ts, crane, solver=solver, rtol=tol[0], atol=tol[1]
+    )
 
 
 def summarise(run: ClosedLoopRun, loaded: bool, dt: float, window=WINDOW) -> dict:

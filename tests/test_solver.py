@@ -1,0 +1,140 @@
+"""The structured IMEX solver (`vesselsim.solver.WireIMEX`) against independent references.
+
+- The split: its implicit part plus the model's explicit part is the whole right-hand side
+  (`closed_loop_vector_field`), with and without a wire.
+- The stage Jacobian: the block-tridiagonal factor inverts the dense Jacobian of the stage
+  residual that `jax.jacfwd` computes from the residual itself.
+- The solve: the default tolerances agree with the same model solved tightly, and (slow)
+  with diffrax's own KenCarp4 on the dense split.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from vesselsim import solver as imex
+from vesselsim.control.crane import default_crane_controller
+from vesselsim.reference import (
+    case_study_initial,
+    case_study_schedule,
+    default_dp_controller,
+    reference_environment,
+    reference_model,
+)
+from vesselsim.simulate import canonical, solve_closed_loop
+from vesselsim.system import (
+    ClosedLoop,
+    closed_loop_explicit_field,
+    closed_loop_vector_field,
+    dp_command,
+    initial_closed_loop_state,
+    joint_damping,
+)
+from vesselsim.wire import elastic_loads
+
+
+def _setup(wire):
+    model = reference_model(wire=wire)
+    ctrl = default_dp_controller(schedule=case_study_schedule(), start=case_study_initial())
+    q_unloaded = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
+    crane = default_crane_controller(model.multibody, q_unloaded[6:])
+    state = initial_closed_loop_state(model, ctrl, None, crane)
+    env = reference_environment(0)
+    model, env, ctrl, crane, state = canonical((model, env, ctrl, crane, state))
+    # Away from rest, so every term (thrusters, drives, wire damping) is working.
+    rng = np.random.default_rng(3)
+    flat, unravel = jax.flatten_util.ravel_pytree(state)
+    state = unravel(flat * (1.0 + 1e-3 * rng.standard_normal(flat.shape)))
+    state = eqx.tree_at(
+        lambda s: (s.shaft_speed, s.duct_speed, s.p),
+        state,
+        (jnp.array([12.0, -9.0, 14.0]), jnp.array([3.0, -2.5, 3.5]), state.p.at[6:].add(2e4)),
+    )
+    return model, env, ctrl, crane, state, ClosedLoop(model, env, ctrl, crane)
+
+
+@pytest.mark.parametrize("wire", [True, False], ids=["loaded", "no wire"])
+def test_split_sums_to_the_whole_field(wire):
+    *_, state, loop = _setup(wire)
+    damping = joint_damping(loop.crane, loop.plant.multibody.n_joints)
+    coupling = imex.port_coupling(loop, state.q)
+    thrust = dp_command(loop, 7.0, state).thrust
+    parts = jax.tree_util.tree_map(
+        jnp.add,
+        closed_loop_explicit_field(7.0, state, loop),
+        imex._stiff_field(loop, state, coupling, damping, thrust),
+    )
+    whole = closed_loop_vector_field(7.0, state, loop)
+    a = jax.flatten_util.ravel_pytree(parts)[0]
+    b = jax.flatten_util.ravel_pytree(whole)[0]
+    np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9 * float(jnp.max(jnp.abs(b))))
+    # The implicit part is not empty: the drives' damping and the thrusters are in it.
+    stiff = imex._stiff_field(loop, state, coupling, damping, thrust)
+    assert float(jnp.max(jnp.abs(stiff.p[6:]))) > 0.0
+    assert float(jnp.max(jnp.abs(stiff.duct_speed))) > 0.0
+
+
+def test_stage_matrix_inverts_the_dense_jacobian():
+    *_, state, loop = _setup(True)
+    damping = joint_damping(loop.crane, 3)
+    hg = 0.25 * 0.3
+    c = imex.port_coupling(loop, state.q)
+    params, rho = loop.plant.wire, loop.plant.hydro.rho
+    u_z = c.to_velocity @ state.p
+    pos_z, vel_z = state.wire.pos, state.wire.vel
+
+    def residual(w):
+        u, vel = w[:6], w[6:].reshape(-1, 3)
+        pos = pos_z + hg * vel
+        acc, force, _ = elastic_loads(params, pos, vel, c.tip_position, u[0:3], rho)
+        phi = imex._port_forces(u, force, damping, True)
+        return jnp.concatenate(
+            [u - u_z - hg * (c.mobility @ phi), (vel - vel_z - hg * acc).ravel()]
+        )
+
+    w = jnp.concatenate([u_z, vel_z.ravel()])
+    dense = np.asarray(jax.jacfwd(residual)(w))
+    blocks = imex._stage_matrix(loop, c, pos_z + hg * vel_z, vel_z, u_z, damping, hg)
+    n = dense.shape[0]
+    columns = []
+    for k in range(n):
+        e = jnp.zeros(n).at[k].set(1.0)
+        x_port, x_nodes = blocks.solve(e[:6], e[6:].reshape(-1, 3))
+        columns.append(np.concatenate([np.asarray(x_port), np.asarray(x_nodes).ravel()]))
+    inverse = np.array(columns).T
+    # The diagonal blocks reach 10⁴ (k_w (hγ)² / m): agreement to rounding of those.
+    np.testing.assert_allclose(dense @ inverse, np.eye(n), atol=1e-7)
+
+
+def _solve(loop_parts, duration, **options):
+    model, env, ctrl, crane, state, _ = loop_parts
+    ts = jnp.linspace(0.0, duration, 21)
+    run = jax.jit(
+        lambda s: solve_closed_loop(model, env, ctrl, s, ts, crane, max_steps=200_000, **options)
+    )(state)
+    assert bool(run.result == diffrax.RESULTS.successful)
+    return run
+
+
+def test_default_tolerance_agrees_with_a_tight_solve():
+    parts = _setup(True)
+    rough = _solve(parts, 10.0, rtol=1e-4, atol=1e-4)
+    tight = _solve(parts, 10.0, rtol=1e-8, atol=1e-8)
+    q_err = np.abs(np.asarray(rough.state.q - tight.state.q)).max(axis=0)
+    assert q_err[:3].max() < 2e-3  # position [m]
+    assert q_err[3:6].max() < 2e-4  # attitude [rad]
+    tension = [np.linalg.norm(np.asarray(r.signals.tip_force), axis=1) for r in (rough, tight)]
+    assert np.abs(tension[0] - tension[1]).max() < 5e-3 * tension[1].mean()
+    assert int(tight.num_steps) > 2 * int(rough.num_steps)  # the tolerance is in force
+
+
+@pytest.mark.slow
+def test_agrees_with_diffrax_kencarp4_on_the_dense_split():
+    parts = _setup(True)
+    ours = _solve(parts, 10.0, rtol=1e-7, atol=1e-7)
+    theirs = _solve(parts, 10.0, rtol=1e-7, atol=1e-7, solver=diffrax.KenCarp4())
+    np.testing.assert_allclose(ours.state.q, theirs.state.q, atol=1e-5)
