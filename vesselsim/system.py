@@ -18,11 +18,12 @@ One evaluation of the right-hand side (`closed_loop_rhs`) is a pipeline (see `po
 `Signals` carries every named contribution (`quasi_forces`), so "what did the waves do"
 is `run.signals.quasi_forces.waves`.
 
-Stiffness and the IMEX split: with a wire, the element forces (and the tip force they put
-on the multibody) are stiff, with real eigenvalues down to −10⁴ s⁻¹; everything else is
-not. `closed_loop_stiff_field` is that stiff part and `closed_loop_explicit_field` the
-rest; an IMEX solver (KenCarp3/4/5) takes the first implicitly and the second explicitly
-(`vesselsim.simulate`).
+Stiffness and the IMEX split: the wire's element forces (and the tip force they put on
+the multibody, real eigenvalues down to −10⁴ s⁻¹), the crane drives' rate feedback
+(`joint_damping`, ≈ −21 s⁻¹) and each thruster's local loop (`thruster_local_derivative`,
+≈ −25 s⁻¹) are stiff; everything else is not. `closed_loop_explicit_field` is the rest
+and `closed_loop_stiff_field` the difference; `vesselsim.solver.WireIMEX` takes the stiff
+terms implicitly through their ports.
 """
 
 from __future__ import annotations

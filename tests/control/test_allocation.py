@@ -304,7 +304,7 @@ objective_value = jax.jit(objective, static_argnames="smooth")
 objective_grad = jax.jit(jax.grad(objective, argnums=1), static_argnames="smooth")
 
 
-def central_difference_check(alloc, tau, smooth, rtol, step=1e-6):
+def assert_grad_matches_central_differences(alloc, tau, smooth, rtol, step=1e-6):
     """jax.grad against fourth-order central differences (the reweighted allocation curves
     sharply near the limits: second-order differences at this step are off by ≈ 1e-5)."""
     g = objective_grad(alloc, tau, smooth=smooth)
@@ -314,6 +314,7 @@ def central_difference_check(alloc, tau, smooth, rtol, step=1e-6):
         e = jnp.zeros(3).at[k].set(h)
         fd = (8 * (f(tau + e) - f(tau - e)) - (f(tau + 2 * e) - f(tau - 2 * e))) / (12 * h)
         np.testing.assert_allclose(g[k], fd, rtol=rtol, atol=1e-14)
+    return g
 
 
 def test_exact_saturation_gradient_with_removed_thrusters(redundant):
@@ -330,13 +331,14 @@ def test_exact_saturation_gradient_with_removed_thrusters(redundant):
     assert np.all(np.abs(T[[1, 3]]) < 0.97 * t_max[[1, 3]])  # away from a switch
     assert np.linalg.norm(np.asarray(alloc.matrix) @ T - np.asarray(tau)) > 1e3
     # T is affine in τ for a fixed free set, so a long step (500 N) is exact and beats rounding.
-    central_difference_check(alloc, tau, smooth=False, rtol=1e-7, step=1e-4)
+    assert_grad_matches_central_differences(alloc, tau, smooth=False, rtol=1e-7, step=1e-4)
 
 
 @pytest.mark.parametrize("tau", [[-2e6, 5e5, -3e7], [0.0, 1e6, 0.0], [2e5, 3e5, 5e6]])
 def test_smooth_gradient_where_reweighting_starves_thrusters(redundant, tau):
     _, alloc = redundant
-    central_difference_check(alloc, jnp.asarray(tau), smooth=True, rtol=1e-5)
+    g = assert_grad_matches_central_differences(alloc, jnp.asarray(tau), smooth=True, rtol=1e-5)
+    assert np.all(np.isfinite(np.asarray(g))) and float(jnp.abs(g).max()) > 0.0
 
 
 @pytest.mark.parametrize("smooth", [False, True])
