@@ -24,22 +24,9 @@ import jax.numpy as jnp
 
 import vesselsim  # noqa: F401  (float64)
 from vesselsim import solver as imex
-from vesselsim.control.crane import default_crane_controller
-from vesselsim.reference import (
-    case_study_initial,
-    case_study_schedule,
-    default_dp_controller,
-    reference_environment,
-    reference_model,
-)
-from vesselsim.simulate import canonical, default_solver, solve_closed_loop
-from vesselsim.system import (
-    ClosedLoop,
-    closed_loop_explicit_field,
-    dp_command,
-    initial_closed_loop_state,
-    joint_damping,
-)
+from vesselsim.reference import case_study_loop
+from vesselsim.simulate import default_solver, solve_closed_loop
+from vesselsim.system import closed_loop_explicit_field, dp_command, joint_damping
 
 REPEATS = 200
 
@@ -62,14 +49,8 @@ def in_loop(fn, flat, unravel, repeats=REPEATS) -> float:
 
 
 def main():
-    model = reference_model(wire=True)
-    ctrl = default_dp_controller(schedule=case_study_schedule(), start=case_study_initial())
-    q_unloaded = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
-    crane = default_crane_controller(model.multibody, q_unloaded[6:])
-    state = initial_closed_loop_state(model, ctrl, None, crane)
-    env = reference_environment(0)
-    model, env, ctrl, crane, state = canonical((model, env, ctrl, crane, state))
-    loop = ClosedLoop(model, env, ctrl, crane)
+    loop, state = case_study_loop(wire=True)
+    model, env, ctrl, crane = loop.plant, loop.env, loop.dp, loop.crane
     solver = default_solver(model).with_tolerances(1e-4, 1e-4)
 
     run = jax.jit(

@@ -17,34 +17,20 @@ import numpy as np
 import pytest
 
 from vesselsim import solver as imex
-from vesselsim.control.crane import default_crane_controller
-from vesselsim.reference import (
-    case_study_initial,
-    case_study_schedule,
-    default_dp_controller,
-    reference_environment,
-    reference_model,
-)
-from vesselsim.simulate import canonical, solve_closed_loop
+from vesselsim.reference import case_study_loop
+from vesselsim.simulate import solve_closed_loop
 from vesselsim.system import (
-    ClosedLoop,
     closed_loop_explicit_field,
     closed_loop_vector_field,
     dp_command,
-    initial_closed_loop_state,
     joint_damping,
 )
 from vesselsim.wire import elastic_loads
 
 
 def _setup(wire):
-    model = reference_model(wire=wire)
-    ctrl = default_dp_controller(schedule=case_study_schedule(), start=case_study_initial())
-    q_unloaded = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
-    crane = default_crane_controller(model.multibody, q_unloaded[6:])
-    state = initial_closed_loop_state(model, ctrl, None, crane)
-    env = reference_environment(0)
-    model, env, ctrl, crane, state = canonical((model, env, ctrl, crane, state))
+    loop, state = case_study_loop(wire=wire)
+    model, env, ctrl, crane = loop.plant, loop.env, loop.dp, loop.crane
     # Away from rest, so every term (thrusters, drives, wire damping) is working.
     rng = np.random.default_rng(3)
     flat, unravel = jax.flatten_util.ravel_pytree(state)
@@ -54,7 +40,7 @@ def _setup(wire):
         state,
         (jnp.array([12.0, -9.0, 14.0]), jnp.array([3.0, -2.5, 3.5]), state.p.at[6:].add(2e4)),
     )
-    return model, env, ctrl, crane, state, ClosedLoop(model, env, ctrl, crane)
+    return model, env, ctrl, crane, state, loop
 
 
 @pytest.mark.parametrize("wire", [True, False], ids=["loaded", "no wire"])

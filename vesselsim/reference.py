@@ -358,3 +358,20 @@ def reference_crane_controller(model: VesselModel | None = None, **options) -> C
     (`options` as there)."""
     model = reference_model() if model is None else model
     return default_crane_controller(model.multibody, model.crane_pose, **options)
+
+
+def case_study_loop(wire: bool | float = True, seed: int = 0):
+    """(ClosedLoop, initial state) of the §13 case study in the reference sea `seed`: the
+    loaded (wire=True), unloaded (0.0) or wire-less (False) model, the manoeuvre's DP
+    controller and the crane drives tuned at the unloaded pose, as `run_case_study` builds
+    them; leaves canonical (float64 arrays), ready for jit."""
+    from .simulate import canonical
+    from .system import ClosedLoop, initial_closed_loop_state
+
+    model = reference_model(wire=wire)
+    ctrl = default_dp_controller(schedule=case_study_schedule(), start=case_study_initial())
+    q_unloaded = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
+    crane = default_crane_controller(model.multibody, q_unloaded[6:])
+    state = initial_closed_loop_state(model, ctrl, None, crane)
+    loop, state = canonical((ClosedLoop(model, reference_environment(seed), ctrl, crane), state))
+    return loop, state
