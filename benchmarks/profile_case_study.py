@@ -1,13 +1,14 @@
 """Where the time of one step of the loaded case study goes (the default `WireIMEX` solver).
 
-One KenCarp4 step of `vesselsim.solver.WireIMEX` evaluates the explicit part of the model
-at its 6 stages and solves 5 implicit stages; each implicit stage builds its port coupling
-(B(q) by CRBA, its Cholesky factor, the tip, joint and thruster port maps), the DP command,
-the block-tridiagonal matrix of the wire and ports and the thrusters' 3 × 3 blocks, and
-runs its chord iterations. This script advances the loaded case study to t = 30 s, then
-times each piece called 200 times inside a compiled `fori_loop` (as the solver calls it;
-best of 5), one whole solver step the same way, and a 100 s solve (steps, wall time), and
-prints the cost per step of each part and the remainder: the solver's own overhead.
+One step of `vesselsim.solver.WireIMEX` (KenCarp5 by default: 8 stages) evaluates the
+explicit part of the model at each stage and solves each implicit stage; each implicit
+stage builds its port coupling (B(q) by CRBA, its Cholesky factor, the tip, joint and
+thruster port maps), the DP command, the block-tridiagonal matrix of the wire and ports
+and the thrusters' 3 × 3 blocks, and runs its chord iterations. This script advances the
+loaded case study to t = 30 s, then times each piece called 200 times inside a compiled
+`fori_loop` (as the solver calls it; best of 5), one whole solver step the same way, and a
+100 s solve (steps, wall time), and prints the cost per step of each part and the
+remainder: the solver's own overhead.
 
 Run: python benchmarks/profile_case_study.py   (pin it with `taskset -c N` for timings)
 """
@@ -17,7 +18,6 @@ from __future__ import annotations
 import platform
 import time
 
-import diffrax
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
@@ -67,7 +67,7 @@ def main():
     steps = int(sol.num_steps)
 
     damping = joint_damping(crane, model.multibody.n_joints)
-    hg = 0.25 * 0.15  # γ h at a typical step
+    hg = 0.25 * 0.25  # γ h at a typical step
 
     def implicit_stage(y):
         coupling = imex.port_coupling(loop, y.q)
@@ -79,15 +79,16 @@ def main():
     explicit = in_loop(lambda y: closed_loop_explicit_field(30.0, y, loop), flat, unravel)
     stage = in_loop(implicit_stage, flat, unravel)
     step = in_loop(
-        lambda y: solver.step(None, 30.0, 30.15, y, loop, None, False)[0], flat, unravel, 50
+        lambda y: solver.step(None, 30.0, 30.25, y, loop, None, False)[0], flat, unravel, 50
     )
-    tableau = diffrax.KenCarp4.tableau.tableaus[0]
+    tableau = imex._ARK[solver.method][0].tableau.tableaus[0]
     stages = len(tableau.c) + 1
     parts = {
         f"explicit part × {stages} stages": stages * explicit,
-        # Stage 0 is explicit, but the stage loop computes its solve too and discards it
-        # (one traced stage body keeps the program small).
-        f"implicit stage solve × {stages} ({solver.iterations} chord iterations each)": stages
+        # Stage 0 is explicit (a_00 = 0): no solve.
+        f"implicit stage solve × {stages - 1} ({solver.iterations} chord iterations each)": (
+            stages - 1
+        )
         * stage,
     }
     print(

@@ -3,7 +3,7 @@ DP closed loop; the solver choice, one chunked driver and the checks of a finish
 
 The multibody state is (q, p): q̇ = β(q) B(q)⁻¹ p and ṗ = f_p(q, ω) + τ, with τ the
 quasi-forces (MODEL.md §2, eq. 50). The closed loop is `vesselsim.system`'s model; with a
-wire its solve is IMEX (KenCarp4, the wire implicit) by default.
+wire its solve is IMEX (`WireIMEX`: KenCarp5, the wire implicit) by default.
 
 `solve_*` functions are pure, jittable and differentiable, and report failure in their
 result; `simulate_*` check their inputs, run in chunks with a progress bar where asked,
@@ -269,7 +269,7 @@ IMEX_SOLVERS = (diffrax.KenCarp3, diffrax.KenCarp4, diffrax.KenCarp5, diffrax.Si
 
 
 def default_solver(model: VesselModel, rtol: float = 1e-4) -> diffrax.AbstractSolver:
-    """`WireIMEX` (KenCarp4 IMEX, the stiff wire, crane drives and thrusters implicit in
+    """`WireIMEX` (KenCarp5 IMEX, the stiff wire, crane drives and thrusters implicit in
     structured blocks) for a vessel with a crane or a wire; Tsit5 for the bare vessel.
 
     On the case study (benchmarks/profile_case_study.py) the unloaded case takes steps of
@@ -336,7 +336,9 @@ def solve_closed_loop(
     if isinstance(solver, WireIMEX):
         # Its error is scaled per quantity inside the solver (`vesselsim.solver.ErrorScale`).
         solver = solver.with_tolerances(rtol, atol)
-        controller = solver.step_size_controller(step_ts=ts)
+        # The exact set-point schedule jumps at its times: no step may straddle one.
+        jumps = None if ctrl.smooth else ctrl.schedule.times
+        controller = solver.step_size_controller(step_ts=ts, jump_ts=jumps)
         dt0 = 0.01 if dt is None else dt
     else:
         controller = diffrax.PIDController(rtol=rtol, atol=atol)

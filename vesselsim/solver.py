@@ -30,10 +30,22 @@ by block Thomas with closed-form inverses (no LAPACK). The thrusters' blocks are
 iterations; a stage whose estimated remaining error (from the observed contraction) is not
 small rejects the step, as diffrax's implicit solvers do.
 
+Each stage's first guess is the previous stage's solution: the wire sits on its slow
+manifold, so its node velocities move little from stage to stage, where the previous
+stage's implicit rate (huge for a stiff node) extrapolated over hγ was off by metres per
+second and held the chord iterations to steps below 0.25 s.
+
 The error norm weighs each quantity on its own scale (`ErrorScale`): metres, radians,
 velocities, N·s of thrust integral are not one scale; the momentum is judged by the
-velocity error it makes, and the run's accumulated outputs (energy, saturated time) do
-not steer the step.
+velocity error it makes; positions and angles get no relative part (their size is where
+the frame's origin is); the run's accumulated outputs (energy, saturated time) do not
+steer the step.
+
+The tableau is KenCarp5's by default. On 600 s of the loaded case study against this
+solver at rtol = atol = 1e-7, at rtol = atol = 1e-4: KenCarp4 took 2648 steps with a
+roll error of 1.0e-4° and a heading error of 4.0e-5°; KenCarp5 3140 steps with 9.8e-6°
+and 2.3e-6°, in less wall time than KenCarp4 needs (4191 steps at 3e-5) for the same roll
+error.
 """
 
 from __future__ import annotations
@@ -52,6 +64,7 @@ from .control.crane import CraneController
 from .kinematics import rotation
 from .linalg import cholesky, cholesky_solve, inv3, inv_small
 from .multibody import link_frames, mass_matrix, point_in_frames, point_jacobian_in_frames
+from .step_control import SaveTimeSteps
 from .system import (
     ClosedLoop,
     ClosedLoopState,
@@ -140,8 +153,9 @@ class ErrorScale(eqx.Module):
     on the vessel.
     """
 
-    position: float = 1e-4  # q[0:3], wire node positions [m]
+    position: float = 1e-4  # q[0:3] [m]
     angle: float = 1e-4  # q[3:6] and crane joints [rad]
+    wire_position: float = 1e-4  # wire node positions [m]
     velocity: float = 1e-4  # the quasi-velocities ω = B⁻¹ p [m/s, rad/s] (see below)
     wire_velocity: float = 1e-2  # [m/s]: 2 kN of element damping on 850 kN of tension
     thrust_integral: float = 10.0  # ∫ e_T dt [N·s]: 0.01 % of a rated thrust for 1 s
@@ -187,10 +201,22 @@ class ErrorScale(eqx.Module):
                 lambda s: s.wire,
                 tol,
                 WireState(
-                    full(state.wire.pos, self.position), full(state.wire.vel, self.wire_velocity)
+                    full(state.wire.pos, self.wire_position),
+                    full(state.wire.vel, self.wire_velocity),
                 ),
             )
         return tol
+
+    def relative(self, state: ClosedLoopState):
+        """A pytree like `state`: 1 where rtol applies, 0 for positions and angles (the
+        vessel's NED position and heading, the crane joints and the wire nodes), whose
+        size is where the frame's origin happens to be: rtol · |N| would allow 8 mm of
+        position error 80 m north of the origin and none at it."""
+        ones = jax.tree_util.tree_map(lambda x: jnp.ones(jnp.shape(x)), state)
+        out = eqx.tree_at(lambda s: s.q, ones, jnp.zeros(state.q.shape))
+        if state.wire is not None:
+            out = eqx.tree_at(lambda s: s.wire.pos, out, jnp.zeros(state.wire.pos.shape))
+        return out
 
 
 class _Blocks(eqx.Module):
@@ -286,7 +312,7 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
         the error this solver returns is already scaled.
     """
 
-    method: str = eqx.field(static=True, default="KenCarp4")
+    method: str = eqx.field(static=True, default="KenCarp5")
     iterations: int = eqx.field(static=True, default=4)
     rtol: float = 1e-4
     scale: ErrorScale = ErrorScale()
@@ -299,7 +325,15 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
         `ErrorScale` scaled by atol / 1e-4 (the defaults are those of atol = 1e-4)."""
         factor = atol / 1e-4
         old = self.scale
-        names = ("position", "angle", "velocity", "wire_velocity", "thrust_integral", "bias")
+        names = (
+            "position",
+            "angle",
+            "wire_position",
+            "velocity",
+            "wire_velocity",
+            "thrust_integral",
+            "bias",
+        )
         scale = ErrorScale(
             **{name: getattr(old, name) * factor for name in names},
             controller=old.controller * factor,
@@ -308,13 +342,19 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
         return WireIMEX(self.method, self.iterations, rtol, scale, self.convergence)
 
     @staticmethod
-    def step_size_controller(step_ts=None) -> diffrax.PIDController:
+    def step_size_controller(step_ts=None, jump_ts=None):
         """The controller to use with it: the error it returns is already scaled, so rtol 0
         and atol 1; a PI controller (p = i = 0.3), which on the loaded case study rejected
         a tenth of its steps where the default I controller rejected a third. `step_ts`:
         times every step must land on (the save times: a stiff wire's tension, k_w times
-        millimetres, is not to be read from an interpolant)."""
-        return diffrax.PIDController(rtol=0.0, atol=1.0, pcoeff=0.3, icoeff=0.3, step_ts=step_ts)
+        millimetres, is not to be read from an interpolant), by `SaveTimeSteps`; `jump_ts`:
+        times where the vector field jumps (set-point steps), never stepped across."""
+        if step_ts is None:
+            return diffrax.PIDController(
+                rtol=0.0, atol=1.0, pcoeff=0.3, icoeff=0.3, jump_ts=jump_ts
+            )
+        jumps = None if jump_ts is None else jnp.asarray(jump_ts, dtype=float)
+        return SaveTimeSteps(jnp.asarray(step_ts), jumps, pcoeff=0.3, icoeff=0.3)
 
     @property
     def interpolation_cls(self):
@@ -355,33 +395,42 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
 
         # One stage per iteration, so the explicit model is traced once (as diffrax's own
         # Runge–Kutta solvers scan over their stages). Stage 0 is explicit (a_00 = 0).
-        def stage(carry, i):
-            k_ex, k_im, worst = carry
-            z = flat0 + h * (a_ex[i] @ k_ex + a_im[i] @ k_im)
+        def implicit(i, z, previous):
+            """(Y, f_I(Y), convergence) of implicit stage i from its z (flat)."""
             zs = unravel(z)
-            coupling = port_coupling(args, zs.q)
-            guess = unravel(k_im[jnp.maximum(i - 1, 0)])
-            thrust_cmd = dp_command(args, t0 + c[i] * h, zs).thrust
+            # The previous stage's solution is the guess: the stiff wire sits on its slow
+            # manifold, so its velocities move little from stage to stage, where z + hγ k
+            # of the previous stage's huge stiff rates can be off by metres per second.
             y_solved, f_solved, size = _stage_solve(
                 args,
                 zs,
-                coupling,
+                port_coupling(args, zs.q),
                 damping,
-                thrust_cmd,
-                guess,
+                dp_command(args, t0 + c[i] * h, zs).thrust,
+                unravel(previous),
                 hg,
                 self.iterations,
                 self.scale,
             )
-            first = i == 0
-            y_stage = jax.tree_util.tree_map(lambda a, b: jnp.where(first, a, b), y0, y_solved)
-            f_im = jnp.where(first, k_im0, ravel(f_solved))
-            f_ex = ravel(closed_loop_explicit_field(t0 + c[i] * h, y_stage, args))
-            worst = jnp.where(first, worst, jnp.maximum(worst, size))
-            return (k_ex.at[i].set(f_ex), k_im.at[i].set(f_im), worst), None
+            return ravel(y_solved), ravel(f_solved), size
 
-        init = (jnp.zeros((s, flat0.size)), jnp.zeros((s, flat0.size)), jnp.zeros(()))
-        (k_ex, k_im, worst), _ = jax.lax.scan(stage, init, jnp.arange(s))
+        def stage(carry, i):
+            k_ex, k_im, worst, previous = carry
+            z = flat0 + h * (a_ex[i] @ k_ex + a_im[i] @ k_im)
+            # Stage 0 is explicit (a_00 = 0): Y_0 = y0; the cond skips its solve while one
+            # traced stage body keeps the program small.
+            y_stage, f_im, size = jax.lax.cond(
+                i == 0,
+                lambda: (flat0, k_im0, jnp.zeros(())),
+                lambda: implicit(i, z, previous),
+            )
+            f_ex = ravel(closed_loop_explicit_field(t0 + c[i] * h, unravel(y_stage), args))
+            worst = jnp.maximum(worst, size)
+            carry = (k_ex.at[i].set(f_ex), k_im.at[i].set(f_im), worst, y_stage)
+            return carry, None
+
+        init = (jnp.zeros((s, flat0.size)), jnp.zeros((s, flat0.size)), jnp.zeros(()), flat0)
+        (k_ex, k_im, worst, _), _ = jax.lax.scan(stage, init, jnp.arange(s))
         total = k_ex + k_im
         flat1 = flat0 + h * (jnp.asarray(ex.b_sol) @ total)
         error = h * (jnp.asarray(ex.b_error) @ total)
@@ -394,6 +443,7 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
 
         tol = ravel(self.scale.tree(y0))
         size = jnp.maximum(jnp.abs(velocities(flat0)), jnp.abs(velocities(flat1)))
+        size = ravel(self.scale.relative(y0)) * size
         scaled = velocities(error) / (tol + self.rtol * size)
         scaled = jnp.where(worst < self.convergence, scaled, jnp.inf)
         y1 = unravel(flat1)
@@ -470,7 +520,8 @@ def _stage_solve(
 ):
     """Solve Y = z + hγ f_I(Y) for one stage: chord iterations on (u, V) and on each
     thruster's (ω_p, u_a) (their coupling through the vessel's velocity is weak and is
-    left to the iterations).
+    left to the iterations). `guess`: a state whose p, wire velocities and thruster
+    states are the first guess of Y's (the previous stage's solution).
 
     Returns (Y, f_I(Y), the last correction's size relative to its tolerance)."""
     params, rho = loop.plant.wire, loop.plant.hydro.rho
@@ -490,9 +541,9 @@ def _stage_solve(
         inflow = coupling.inflow @ p + coupling.inflow_offset
         return acc, phi, pos, p, _thruster_rates(loop, z, x, thrust_cmd, inflow)
 
-    u = u_z + hg * (coupling.to_velocity @ guess.p)
-    vel = z.wire.vel + hg * guess.wire.vel if has_wire else None
-    x = x_z + hg * _thruster_states(guess)
+    u = coupling.to_velocity @ guess.p
+    vel = guess.wire.vel if has_wire else None
+    x = _thruster_states(guess)
     pos = z.wire.pos + hg * vel if has_wire else None
     blocks = _stage_matrix(loop, coupling, pos, vel, u, damping, hg)
     thruster_inv = _thruster_matrix(

@@ -101,7 +101,7 @@ def run_case_study(
     cases: any of "loaded", "unloaded". duration [s], seed (sea-state phases), hs [m],
     tp [s], waves_from_deg: waves from [deg, compass], dt: save interval [s]. dp: the DP
     controller (default: `default_dp_controller` with the §13 schedule). rtol, atol: the
-    solver tolerances (KenCarp4 IMEX, wire implicit). crane_design: a
+    solver tolerances (`WireIMEX`: KenCarp5 IMEX, wire implicit). crane_design: a
     `vesselsim.CraneDesign` for the crane drives and reference model (default:
     `default_crane_controller`'s gains). payload: the load on the wire (default:
     `reference_payload()`, 100 t of steel); wire_length: the wire's unstretched length [m].
