@@ -353,8 +353,7 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
             return diffrax.PIDController(
                 rtol=0.0, atol=1.0, pcoeff=0.3, icoeff=0.3, jump_ts=jump_ts
             )
-        jumps = None if jump_ts is None else jnp.asarray(jump_ts, dtype=float)
-        return SaveTimeSteps(jnp.asarray(step_ts), jumps, pcoeff=0.3, icoeff=0.3)
+        return SaveTimeSteps(step_ts, jump_ts, pcoeff=0.3, icoeff=0.3)
 
     @property
     def interpolation_cls(self):

@@ -34,35 +34,38 @@ class SaveTimeSteps(diffrax.AbstractAdaptiveStepSizeController):
     from h, not from the shortened step.
     """
 
-    ts: Float[Array, " T"]
-    jump_ts: Float[Array, " J"] | None = None
-    pcoeff: float = 0.3
-    icoeff: float = 0.3
-    safety: float = 0.9
-    factormin: float = 0.2
-    factormax: float = 10.0
-    rtol: float = eqx.field(static=True, default=0.0)
-    atol: float = eqx.field(static=True, default=1.0)
-    norm: Callable = eqx.field(static=True, default=optx.rms_norm)
+    targets: Float[Array, " T"]  # the save times and the instants just before each jump
+    before_jumps: Float[Array, " J"] | None
+    pcoeff: float
+    icoeff: float
+    safety: float
+    factormin: float
+    factormax: float
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    norm: Callable = eqx.field(static=True)
+
+    def __init__(self, ts, jump_ts=None, pcoeff=0.3, icoeff=0.3, safety=0.9):
+        ts = jnp.asarray(ts, dtype=float)
+        if ts.ndim != 1 or ts.shape[0] < 1:
+            raise ValueError(f"ts must be a 1-D array of save times, got shape {ts.shape}")
+        # Sorted once here, not at every step.
+        if jump_ts is None:
+            self.before_jumps, self.targets = None, ts
+        else:
+            self.before_jumps = jnp.nextafter(jnp.asarray(jump_ts, dtype=float), -jnp.inf)
+            self.targets = jnp.sort(jnp.concatenate([ts, self.before_jumps]))
+        self.pcoeff, self.icoeff, self.safety = pcoeff, icoeff, safety
+        self.factormin, self.factormax = 0.2, 10.0
+        self.rtol, self.atol, self.norm = 0.0, 1.0, optx.rms_norm
 
     def wrap(self, direction):
         return self
 
-    def __check_init__(self):
-        if self.ts.ndim != 1 or self.ts.shape[0] < 1:
-            raise ValueError(f"ts must be a 1-D array of save times, got shape {self.ts.shape}")
-
-    def _targets(self):
-        """The save times and the instants just before each jump, sorted."""
-        if self.jump_ts is None:
-            return self.ts
-        before = jnp.nextafter(self.jump_ts, -jnp.inf)
-        return jnp.sort(jnp.concatenate([self.ts, before]))
-
     def _landing(self, t0, h):
         """The end of the step from t0 that covers the way to the next save time (or the
         instant before the next jump) in equal steps no longer than h."""
-        targets = self._targets()
+        targets = self.targets
         i = jnp.searchsorted(targets, t0 + _TINY, side="right")
         target = targets[jnp.minimum(i, targets.shape[0] - 1)]
         target = jnp.where(i < targets.shape[0], target, jnp.inf)
@@ -105,8 +108,8 @@ class SaveTimeSteps(diffrax.AbstractAdaptiveStepSizeController):
         # A step that ended just before a jump of the vector field (a set-point step)
         # resumes at the jump: no step straddles it (as diffrax's `jump_ts`).
         made_jump = False
-        if self.jump_ts is not None:
-            made_jump = keep & jnp.any(jnp.nextafter(self.jump_ts, -jnp.inf) == next_t0)
+        if self.before_jumps is not None:
+            made_jump = keep & jnp.any(self.before_jumps == next_t0)
             next_t0 = jnp.where(made_jump, jnp.nextafter(next_t0, jnp.inf), next_t0)
         next_t1 = self._landing(next_t0, grown)
         inv = jnp.where(keep & finite, inv, prev_inv)
