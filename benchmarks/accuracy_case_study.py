@@ -1,13 +1,13 @@
 """Error of the default solver on the loaded case study against a tight-tolerance solve.
 
 Both solves run the loaded §13 case (`reference.case_study_loop`) from t = 0, saving every
-0.5 s: the default (`default_solver`, rtol = atol = --tol) and the reference
-(`WireIMEX(rtol=1e-7)` at rtol = atol = 1e-7, which steps to each set-point jump as the
-default does). Printed: steps, wall time (second call), and the largest absolute error
-over the save times of the horizontal position, heading, roll, crane joints and the top
-element's tension.
+0.5 s: the default solver (`default_solver`) at each rtol = atol of --tol (default 3e-4,
+the case study's) and the reference (`WireIMEX(rtol=1e-7)` at rtol = atol = 1e-7, which
+steps to each set-point jump as the default does). Printed: steps, wall time (second
+call), and the largest absolute error over the save times of the horizontal position,
+heading, roll, crane joints and the top element's tension.
 
-Run: python benchmarks/accuracy_case_study.py [--duration 600] [--tol 1e-4]
+Run: python benchmarks/accuracy_case_study.py [--duration 600] [--tol 1e-4 [3e-4 ...]]
 """
 
 from __future__ import annotations
@@ -55,20 +55,21 @@ def errors(run, ref) -> dict:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0)
-    parser.add_argument("--tol", type=float, default=1e-4)
+    parser.add_argument("--tol", type=float, nargs="+", default=[3e-4])
     args = parser.parse_args()
     loop, state = case_study_loop(wire=True)
     ts = jnp.arange(0.0, args.duration + 0.25, 0.5)
     ref, ref_steps, ref_wall = solve(loop, state, ts, 1e-7, WireIMEX(rtol=1e-7))
-    run, steps, wall = solve(loop, state, ts, args.tol)
     print(
         f"JAX {jax.__version__}, {platform.machine()}, {jax.default_backend()}, float64; "
         f"loaded case study, {args.duration:g} s"
     )
     print(f"  reference (rtol = atol = 1e-7): {ref_steps} steps, {ref_wall:.2f} s")
-    print(f"  default (rtol = atol = {args.tol:g}): {steps} steps, {wall:.2f} s")
-    for name, value in errors(run, ref).items():
-        print(f"    {name:20s} {value:10.3g}")
+    for tol in args.tol:
+        run, steps, wall = solve(loop, state, ts, tol)
+        print(f"  default solver, rtol = atol = {tol:g}: {steps} steps, {wall:.2f} s")
+        for name, value in errors(run, ref).items():
+            print(f"    {name:20s} {value:10.3g}")
 
 
 if __name__ == "__main__":

@@ -108,7 +108,7 @@ def _solve(loop_parts, duration, **options):
 
 def test_default_tolerance_agrees_with_a_tight_solve():
     parts = _setup(True)
-    rough = _solve(parts, 10.0, rtol=1e-4, atol=1e-4)
+    rough = _solve(parts, 10.0, rtol=3e-4, atol=3e-4)  # the case study's default
     tight = _solve(parts, 10.0, rtol=1e-8, atol=1e-8)
     q_err = np.abs(np.asarray(rough.state.q - tight.state.q)).max(axis=0)
     assert q_err[:3].max() < 2e-3  # position [m]

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .kinematics import rotation
-from .linalg import spd_solve
+from .linalg import cholesky, cholesky_solve
 from .multibody import (
     Chain,
     Multibody,
@@ -85,6 +85,50 @@ class Kinematics(eqx.Module):
         return self.q.shape[0]
 
 
+class Pose(eqx.Module):
+    """What the port step computes from q alone (`pose`): shared by every evaluation at
+    one pose (an IMEX stage's implicit solve and its explicit part see the same q).
+
+    frames: the link frames of `multibody.link_frames`; chain: the `multibody.Chain`.
+    inertia: (n, n) B(q) + B_A [kg, kg·m²]; factor: (n, n) its lower Cholesky factor.
+    rotation: (3, 3) R(Θ), vessel body axes → NED.
+    cg: (k + 1, 6, n) CG port Jacobians, vessel first.
+    tip_point: (3,) the crane tip in the vessel body frame [m], tip_jacobian: (6, n) its
+        port Jacobian; both None without a tip port.
+    """
+
+    frames: list
+    chain: Chain
+    inertia: Float[Array, "n n"]
+    factor: Float[Array, "n n"]
+    rotation: Float[Array, "3 3"]
+    cg: Float[Array, "b 6 n"]
+    tip_point: Float[Array, "3"] | None
+    tip_jacobian: Float[Array, "6 n"] | None
+
+
+def pose(
+    mb: Multibody,
+    added_mass: Float[Array, "n n"],
+    q: Float[Array, " n"],
+    tip: Float[Array, "3"] | None = None,
+) -> Pose:
+    """The `Pose` at q (n,): one walk of the link frames, B(q) by the composite-rigid-body
+    algorithm plus B_A (n, n), its unrolled Cholesky factor (no LAPACK), the CG ports and
+    the tip port (tip: (3,) in the last link's frame [m], or None)."""
+    frames = link_frames(mb, q)
+    chain = chain_in_frames(mb, frames)
+    inertia = composite_inertia(chain) + added_mass
+    jac_cg = chain_point_jacobians(chain, range(mb.n_joints + 1), chain.cg)
+    tip_point, tip_jac = None, None
+    if tip is not None:
+        body = mb.n_joints
+        tip_point = point_in_frames(mb, frames, body, tip)
+        tip_jac = chain_point_jacobians(chain, (body,), tip_point[None])[0]
+    rot = rotation(q[3:6])
+    return Pose(frames, chain, inertia, cholesky(inertia), rot, jac_cg, tip_point, tip_jac)
+
+
 def kinematics(
     mb: Multibody,
     added_mass: Float[Array, "n n"],
@@ -94,6 +138,7 @@ def kinematics(
     tip: Float[Array, "3"] | None = None,
     thruster_points: Float[Array, "m 3"] | None = None,
     momentum_rate: bool = True,
+    at_pose: Pose | None = None,
 ) -> Kinematics:
     """The port step at (q, p): ω, frames, B, f_p and every port, once.
 
@@ -103,6 +148,7 @@ def kinematics(
     thruster_points: (m, 3) thruster positions on the hull, vessel body frame [m].
     momentum_rate (static): also f_p (the explicit right-hand side needs it; the stiff
         wire part of an IMEX split needs only ω and the tip).
+    at_pose: the `pose` at this q (with the same tip) where the caller already has it.
 
     One walk of the link frames gives the `multibody.Chain`; B(q) is its composite-rigid-
     body inertia, ω = (B + B_A)⁻¹ p an unrolled Cholesky solve (no LAPACK, safe under
@@ -110,21 +156,15 @@ def kinematics(
     newton_euler_momentum_rate`: Kirchhoff's form on the vessel rows, ½ ωᵀ ∂B/∂q_j ω on
     the joint rows).
     """
-    frames = link_frames(mb, q)
-    chain = chain_in_frames(mb, frames)
-    inertia = composite_inertia(chain) + added_mass
-    jac_cg = chain_point_jacobians(chain, range(mb.n_joints + 1), chain.cg)
-    omega = spd_solve(inertia, p)
-    rot = rotation(q[3:6])
+    at = pose(mb, added_mass, q, tip) if at_pose is None else at_pose
+    chain, rot = at.chain, at.rotation
+    omega = cholesky_solve(at.factor, p)
     f_p = newton_euler_momentum_rate(chain, omega, added_mass) if momentum_rate else None
 
     tip_port, tip_vel_n = None, None
     if tip is not None:
-        body = mb.n_joints
-        r = point_in_frames(mb, frames, body, tip)
-        jac = chain_point_jacobians(chain, (body,), r[None])[0]
-        vel = jac[0:3] @ omega
-        tip_port = Port(q[0:3] + rot @ r, vel, jac)
+        vel = at.tip_jacobian[0:3] @ omega
+        tip_port = Port(q[0:3] + rot @ at.tip_point, vel, at.tip_jacobian)
         tip_vel_n = rot @ vel
 
     thrusters = None
@@ -135,9 +175,9 @@ def kinematics(
         q=q,
         omega=omega,
         rotation=rot,
-        inertia=inertia,
+        inertia=at.inertia,
         momentum_rate=f_p,
-        cg=jac_cg,
+        cg=at.cg,
         tip=tip_port,
         tip_velocity_ned=tip_vel_n,
         thrusters=thrusters,

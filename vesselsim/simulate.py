@@ -12,6 +12,7 @@ and raise `SimulationError` on a failed or diverged solve.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -339,6 +340,8 @@ def solve_closed_loop(
         # The exact set-point schedule jumps at its times: no step may straddle one.
         jumps = None if ctrl.smooth else ctrl.schedule.times
         controller = solver.step_size_controller(step_ts=ts, jump_ts=jumps)
+        if dt is None:
+            solver = dataclasses.replace(solver, saves_on_steps=True)
         dt0 = 0.01 if dt is None else dt
     else:
         controller = diffrax.PIDController(rtol=rtol, atol=atol)

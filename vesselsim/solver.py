@@ -50,6 +50,7 @@ error.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import ClassVar
 
 import diffrax
@@ -61,14 +62,13 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .control.crane import CraneController
-from .kinematics import rotation
-from .linalg import cholesky, cholesky_solve, inv3, inv_small
-from .multibody import link_frames, mass_matrix, point_in_frames, point_jacobian_in_frames
+from .linalg import cholesky_solve, inv3, inv_small
 from .step_control import SaveTimeSteps
 from .system import (
     ClosedLoop,
     ClosedLoopState,
     closed_loop_explicit_field,
+    closed_loop_pose,
     dp_command,
     joint_damping,
     thruster_local_derivative,
@@ -108,28 +108,26 @@ class PortCoupling(eqx.Module):
         return self.to_velocity @ self.to_quasi
 
 
-def port_coupling(loop: ClosedLoop, q: Float[Array, " n"]) -> PortCoupling:
-    """`PortCoupling` of the plant at pose q (n,)."""
+def port_coupling(loop: ClosedLoop, q: Float[Array, " n"], at_pose=None) -> PortCoupling:
+    """`PortCoupling` of the plant at pose q (n,) (at_pose: its `closed_loop_pose`, where
+    the caller already has it)."""
     plant = loop.plant
-    mb = plant.multibody
-    n, k = mb.n, mb.n_joints
-    frames = link_frames(mb, q)
-    inertia = mass_matrix(mb, q, frames) + plant.added_mass()
+    k = plant.multibody.n_joints
+    n = q.shape[0]
+    at = closed_loop_pose(loop, q) if at_pose is None else at_pose
     joints = jnp.zeros((n, k)).at[6:].set(jnp.eye(k))
     force_map, tip = joints, None
     if plant.wire is not None:
-        r = point_in_frames(mb, frames, k, plant.tip)
-        jac = point_jacobian_in_frames(mb, frames, k, r)[0:3]
-        rot = rotation(q[3:6])
-        tip = q[0:3] + rot @ r
-        force_map = jnp.concatenate([jac.T @ rot.T, joints], axis=1)
+        rot = at.rotation
+        tip = q[0:3] + rot @ at.tip_point
+        force_map = jnp.concatenate([at.tip_jacobian[0:3].T @ rot.T, joints], axis=1)
     # Thruster i's axial speed: d_iᵀ (v + w × r_i) = [d_i, r_i × d_i, 0] ω.
     tp = loop.dp.thrusters
     axial = jnp.concatenate(
         [tp.direction, jnp.cross(tp.position, tp.direction), jnp.zeros((tp.direction.shape[0], k))],
         axis=1,
     )
-    lower = cholesky(inertia)
+    lower = at.factor
     # B is symmetric, so Γ = (B⁻¹ Σ₀)ᵀ with Σ₀ the force map before the feed-forward.
     columns = jnp.concatenate([force_map, axial.T], axis=1)
     velocity_map = jax.vmap(lambda col: cholesky_solve(lower, col), in_axes=1)(columns)
@@ -138,7 +136,7 @@ def port_coupling(loop: ClosedLoop, q: Float[Array, " n"]) -> PortCoupling:
     if plant.wire is not None:
         ff = loop.crane.load_feedforward if isinstance(loop.crane, CraneController) else 0.0
         to_quasi = to_quasi.at[6:, 0:3].multiply(1.0 - ff)
-    current_b = rotation(q[3:6]).T @ loop.env.current
+    current_b = at.rotation.T @ loop.env.current
     offset = -tp.direction @ current_b
     return PortCoupling(tip, velocity_map[:m0], to_quasi, velocity_map[m0:], offset, lower)
 
@@ -306,17 +304,22 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
 
     method: "KenCarp3", "KenCarp4" or "KenCarp5" (the additive tableau).
     iterations: chord iterations per implicit stage (fixed, so the step is
-        reverse-differentiable and its cost does not vary).
+        reverse-differentiable and its cost does not vary). 3 by default: on the loaded
+        case study 3 and 4 take the same steps, and each iteration is ~8 % of a step.
     rtol: relative tolerance of the error norm; scale: the per-quantity absolute
         tolerances (`ErrorScale`). Use with `diffrax.PIDController(rtol=0, atol=1)`:
         the error this solver returns is already scaled.
+    saves_on_steps: every save time is a step end (`SaveTimeSteps`), so the solution is
+        never read between step ends and the stages' dense output is not kept (a linear
+        interpolant, exact at the ends, instead of the tableau's polynomial).
     """
 
     method: str = eqx.field(static=True, default="KenCarp5")
-    iterations: int = eqx.field(static=True, default=4)
+    iterations: int = eqx.field(static=True, default=3)
     rtol: float = 1e-4
     scale: ErrorScale = ErrorScale()
     convergence: float = eqx.field(static=True, default=1e-2)
+    saves_on_steps: bool = eqx.field(static=True, default=False)
 
     term_structure: ClassVar = diffrax.AbstractTerm
 
@@ -339,7 +342,7 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
             controller=old.controller * factor,
             outputs=None if old.outputs is None else old.outputs * factor,
         )
-        return WireIMEX(self.method, self.iterations, rtol, scale, self.convergence)
+        return dataclasses.replace(self, rtol=rtol, scale=scale)
 
     @staticmethod
     def step_size_controller(step_ts=None, jump_ts=None):
@@ -357,6 +360,8 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
 
     @property
     def interpolation_cls(self):
+        if self.saves_on_steps:
+            return diffrax.LocalLinearInterpolation
         return _ARK[self.method][0].interpolation_cls
 
     def order(self, terms):
@@ -388,48 +393,58 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
             return jax.flatten_util.ravel_pytree(tree)[0]
 
         damping = joint_damping(args.crane, args.plant.multibody.n_joints)
-        coupling0 = port_coupling(args, y0.q)
-        thrust0 = dp_command(args, t0, y0).thrust
-        k_im0 = ravel(_stiff_field(args, y0, coupling0, damping, thrust0))
 
         # One stage per iteration, so the explicit model is traced once (as diffrax's own
         # Runge–Kutta solvers scan over their stages). Stage 0 is explicit (a_00 = 0).
-        def implicit(i, z, previous):
-            """(Y, f_I(Y), convergence) of implicit stage i from its z (flat)."""
-            zs = unravel(z)
-            # The previous stage's solution is the guess: the stiff wire sits on its slow
-            # manifold, so its velocities move little from stage to stage, where z + hγ k
-            # of the previous stage's huge stiff rates can be off by metres per second.
-            y_solved, f_solved, size = _stage_solve(
-                args,
-                zs,
-                port_coupling(args, zs.q),
-                damping,
-                dp_command(args, t0 + c[i] * h, zs).thrust,
-                unravel(previous),
-                hg,
-                self.iterations,
-                self.scale,
-            )
-            return ravel(y_solved), ravel(f_solved), size
-
         def stage(carry, i):
-            k_ex, k_im, worst, previous = carry
+            k_ex, k_im, worst, previous, factor0 = carry
             z = flat0 + h * (a_ex[i] @ k_ex + a_im[i] @ k_im)
-            # Stage 0 is explicit (a_00 = 0): Y_0 = y0; the cond skips its solve while one
-            # traced stage body keeps the program small.
-            y_stage, f_im, size = jax.lax.cond(
-                i == 0,
-                lambda: (flat0, k_im0, jnp.zeros(())),
-                lambda: implicit(i, z, previous),
+            zs = unravel(z)
+            # The DP chain and the ports read only what the implicit solve leaves alone
+            # (q and the controllers' states), so one evaluation at z serves the stage's
+            # solve and its explicit part.
+            command = dp_command(args, t0 + c[i] * h, zs)
+            at_pose = closed_loop_pose(args, zs.q)
+            coupling = port_coupling(args, zs.q, at_pose)
+
+            def explicit_stage():
+                # Stage 0 is explicit (a_00 = 0): Y_0 = y0.
+                stiff = _stiff_field(args, y0, coupling, damping, command.thrust)
+                return flat0, ravel(stiff), jnp.zeros(())
+
+            def implicit_stage():
+                # The previous stage's solution is the guess: the stiff wire sits on its
+                # slow manifold, so its velocities move little from stage to stage, where
+                # z + hγ k of the previous stage's huge stiff rates can be off by metres
+                # per second.
+                y_solved, f_solved, size = _stage_solve(
+                    args,
+                    zs,
+                    coupling,
+                    damping,
+                    command.thrust,
+                    unravel(previous),
+                    hg,
+                    self.iterations,
+                    self.scale,
+                )
+                return ravel(y_solved), ravel(f_solved), size
+
+            # The cond skips stage 0's solve while one traced stage body keeps the program
+            # small.
+            y_stage, f_im, size = jax.lax.cond(i == 0, explicit_stage, implicit_stage)
+            f_ex = closed_loop_explicit_field(
+                t0 + c[i] * h, unravel(y_stage), args, command, at_pose
             )
-            f_ex = ravel(closed_loop_explicit_field(t0 + c[i] * h, unravel(y_stage), args))
             worst = jnp.maximum(worst, size)
-            carry = (k_ex.at[i].set(f_ex), k_im.at[i].set(f_im), worst, y_stage)
+            factor0 = jnp.where(i == 0, coupling.inertia_factor, factor0)
+            carry = (k_ex.at[i].set(ravel(f_ex)), k_im.at[i].set(f_im), worst, y_stage, factor0)
             return carry, None
 
-        init = (jnp.zeros((s, flat0.size)), jnp.zeros((s, flat0.size)), jnp.zeros(()), flat0)
-        (k_ex, k_im, worst, _), _ = jax.lax.scan(stage, init, jnp.arange(s))
+        n = y0.p.shape[0]
+        blank = jnp.zeros((s, flat0.size))
+        init = (blank, blank, jnp.zeros(()), flat0, jnp.zeros((n, n)))
+        (k_ex, k_im, worst, _, factor0), _ = jax.lax.scan(stage, init, jnp.arange(s))
         total = k_ex + k_im
         flat1 = flat0 + h * (jnp.asarray(ex.b_sol) @ total)
         error = h * (jnp.asarray(ex.b_error) @ total)
@@ -437,7 +452,7 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
         # The momentum block is judged by the velocity it makes (`ErrorScale`).
         def velocities(flat):
             tree = unravel(flat)
-            omega = cholesky_solve(coupling0.inertia_factor, tree.p)
+            omega = cholesky_solve(factor0, tree.p)
             return ravel(eqx.tree_at(lambda st: st.p, tree, omega))
 
         tol = ravel(self.scale.tree(y0))
@@ -446,8 +461,11 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
         scaled = velocities(error) / (tol + self.rtol * size)
         scaled = jnp.where(worst < self.convergence, scaled, jnp.inf)
         y1 = unravel(flat1)
-        stages = jax.vmap(unravel)
-        dense_info = dict(y0=y0, y1=y1, k=(stages(h * k_ex), stages(h * k_im)))
+        if self.saves_on_steps:
+            dense_info = dict(y0=y0, y1=y1)
+        else:
+            stages = jax.vmap(unravel)
+            dense_info = dict(y0=y0, y1=y1, k=(stages(h * k_ex), stages(h * k_im)))
         return y1, unravel(scaled), dense_info, None, diffrax.RESULTS.successful
 
 

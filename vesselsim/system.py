@@ -264,7 +264,17 @@ def _feedforward(crane) -> Array | float:
     return crane.load_feedforward if isinstance(crane, CraneController) else 0.0
 
 
-def _kinematics(loop: ClosedLoop, state: ClosedLoopState, momentum_rate: bool) -> ports.Kinematics:
+def closed_loop_pose(loop: ClosedLoop, q: Float[Array, " n"]) -> ports.Pose:
+    """The port step's `ports.Pose` of the plant at q (n,), with the tip port where the
+    plant has a wire."""
+    plant = loop.plant
+    tip = plant.tip if plant.wire is not None else None
+    return ports.pose(plant.multibody, plant.added_mass(), q, tip)
+
+
+def _kinematics(
+    loop: ClosedLoop, state: ClosedLoopState, momentum_rate: bool, at_pose=None
+) -> ports.Kinematics:
     plant = loop.plant
     return ports.kinematics(
         plant.multibody,
@@ -274,6 +284,7 @@ def _kinematics(loop: ClosedLoop, state: ClosedLoopState, momentum_rate: bool) -
         tip=plant.tip if plant.wire is not None else None,
         thruster_points=loop.dp.thrusters.position if momentum_rate else None,
         momentum_rate=momentum_rate,
+        at_pose=at_pose,
     )
 
 
@@ -348,19 +359,22 @@ def thruster_local_derivative(
 
 
 def closed_loop_rhs(
-    t, state: ClosedLoopState, loop: ClosedLoop, part: str = "all"
+    t, state: ClosedLoopState, loop: ClosedLoop, part: str = "all", command=None, at_pose=None
 ) -> tuple[ClosedLoopState, Signals]:
     """(d state/dt, signals) of the closed loop at time t [s].
 
     part (static): "all", or "explicit" = all but `closed_loop_stiff_field`.
+    command, at_pose: `dp_command(loop, t, state)` and `closed_loop_pose(loop, state.q)`
+        where the caller already has them (an IMEX stage computes them once for its
+        implicit solve and this evaluation).
     """
     plant, env, ctrl, crane = loop.plant, loop.env, loop.dp, loop.crane
     mb, hydro = plant.multibody, plant.hydro
     n = mb.n
-    kin = _kinematics(loop, state, momentum_rate=True)
+    kin = _kinematics(loop, state, momentum_rate=True, at_pose=at_pose)
     q, omega = kin.q, kin.omega
 
-    cmd = dp_command(loop, t, state)
+    cmd = dp_command(loop, t, state) if command is None else command
     tp = ctrl.thrusters
     thrust, _ = thruster_forces(tp, state.shaft_speed, state.duct_speed, hydro.rho)
     u_t = thruster_inflow(loop, kin.rotation, kin.thrusters.velocity)
@@ -487,9 +501,10 @@ def closed_loop_vector_field(t, state, loop: ClosedLoop, part: str = "all"):
     return closed_loop_rhs(t, state, loop, part)[0]
 
 
-def closed_loop_explicit_field(t, state, loop: ClosedLoop):
-    """The non-stiff part: everything but `closed_loop_stiff_field`."""
-    return closed_loop_rhs(t, state, loop, "explicit")[0]
+def closed_loop_explicit_field(t, state, loop: ClosedLoop, command=None, at_pose=None):
+    """The non-stiff part: everything but `closed_loop_stiff_field` (command, at_pose: as
+    in `closed_loop_rhs`)."""
+    return closed_loop_rhs(t, state, loop, "explicit", command, at_pose)[0]
 
 
 def closed_loop_stiff_field(t, state, loop: ClosedLoop):
@@ -539,6 +554,14 @@ def solve_static_equilibrium(model: VesselModel, q_guess: Array) -> Array:
     return q_guess.at[2:5].set(x)
 
 
+@eqx.filter_jit
+def _equilibrium_and_residual(model: VesselModel, q_guess: Array) -> tuple[Array, Array]:
+    # One compiled program: run op by op, the residual's few hundred small kernels each
+    # compile on first use, seconds of a command's start-up.
+    q = solve_static_equilibrium(model, q_guess)
+    return q, hydrostatic_residual(model, q)
+
+
 def static_equilibrium(model: VesselModel, q_guess=None) -> Float[Array, " n"]:
     """Heave, roll and pitch at which weights and buoyancy balance in calm water.
 
@@ -550,8 +573,8 @@ def static_equilibrium(model: VesselModel, q_guess=None) -> Float[Array, " n"]:
     if q_guess is None:
         q_guess = jnp.zeros(model.n).at[6:].set(model.crane_pose)
     q_guess = check_coordinates(model.multibody, q_guess, "q_guess")
-    q = solve_static_equilibrium(model, q_guess)
-    resid = np.asarray(hydrostatic_residual(model, q))
+    q, resid = _equilibrium_and_residual(model, q_guess)
+    resid = np.asarray(resid)
     weight = float(model.hydro.rho * model.hydro.g * model.hydro.hull.displacement())
     if not np.all(np.isfinite(resid)) or np.max(np.abs(resid[0])) > 1e-6 * weight:
         raise RuntimeError(f"no hydrostatic equilibrium found: residual {resid.tolist()}")
@@ -579,13 +602,22 @@ def initial_closed_loop_state(
         guess = guess.at[6:].set(model.crane_pose)
         q0 = static_equilibrium(model, guess)
     q0 = jnp.asarray(q0, dtype=float)
+    if model.wire is not None and wire_state is not None:
+        tip = model.tip_position(q0)
+        wire_state = wire_initial_state(model.wire, tip, model.hydro.rho, model.hydro.g, wire_state)
+    return _initial_state_at(model, ctrl, q0, crane, wire_state)
+
+
+@eqx.filter_jit
+def _initial_state_at(model, ctrl, q0, crane, wire_state) -> ClosedLoopState:
+    """`initial_closed_loop_state` at a given q0, wire_state already checked; one compiled
+    program (see `_equilibrium_and_residual`)."""
     mb, hydro = model.multibody, model.hydro
     m = ctrl.thrusters.position.shape[0]
     eta0 = jnp.stack([q0[0], q0[1], q0[5]])
-    wire = None
-    if model.wire is not None:
-        tip = model.tip_position(q0)
-        wire = wire_initial_state(model.wire, tip, hydro.rho, hydro.g, wire_state)
+    wire = wire_state
+    if model.wire is not None and wire_state is None:
+        wire = wire_initial_state(model.wire, model.tip_position(q0), hydro.rho, hydro.g)
     crane_state = None
     if isinstance(crane, CraneController):
         crane_state = crane_initial_state(q0[6:])

@@ -90,8 +90,8 @@ def run_case_study(
     dt: float = 0.5,
     progress: bool = True,
     dp: DPController | None = None,
-    rtol: float = 1e-4,
-    atol: float = 1e-4,
+    rtol: float = 3e-4,
+    atol: float = 3e-4,
     crane_design=None,
     payload: PayloadParams | None = None,
     wire_length: float = WIRE_LENGTH,
@@ -101,7 +101,10 @@ def run_case_study(
     cases: any of "loaded", "unloaded". duration [s], seed (sea-state phases), hs [m],
     tp [s], waves_from_deg: waves from [deg, compass], dt: save interval [s]. dp: the DP
     controller (default: `default_dp_controller` with the §13 schedule). rtol, atol: the
-    solver tolerances (`WireIMEX`: KenCarp5 IMEX, wire implicit). crane_design: a
+    solver tolerances (`WireIMEX`: KenCarp5 IMEX, wire implicit). The default 3e-4: on
+    600 s of the loaded case (benchmarks/accuracy_case_study.py) its steps are the save
+    interval's halves, 0.25 s, as at 2e-4, with a roll error of 1.6e-5° against a tight
+    solve; at 5e-4 the roll error is 8 times that for 4 % fewer steps. crane_design: a
     `vesselsim.CraneDesign` for the crane drives and reference model (default:
     `default_crane_controller`'s gains). payload: the load on the wire (default:
     `reference_payload()`, 100 t of steel); wire_length: the wire's unstretched length [m].
