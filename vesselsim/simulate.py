@@ -422,6 +422,7 @@ def run_in_chunks(
     *,
     progress: bool = False,
     most: int = 25,
+    least_length: int = 1,
     batched: bool = False,
     timings: list | None = None,
 ) -> ClosedLoopRun:
@@ -430,10 +431,13 @@ def run_in_chunks(
     Equal chunks share one compilation; each chunk is checked (`check_run`) before the
     next starts from its last state, so a failure is reported at its time. With
     `progress`, a bar shows simulated time (one chunk when off and `most` is not given
-    smaller). batched: the runs carry a leading batch axis (time is axis 1). timings: a
-    list that receives each chunk's wall time [s] (the first includes the compile).
+    smaller; least_length: the fewest save intervals a chunk holds). batched: the runs
+    carry a leading batch axis (time is axis 1). timings: a list that receives each
+    chunk's wall time [s] (the first includes the compile).
     """
-    count = chunk_count(ts.shape[0] - 1, most) if progress or timings is not None else 1
+    count = (
+        chunk_count(ts.shape[0] - 1, most, least_length) if progress or timings is not None else 1
+    )
     length = (ts.shape[0] - 1) // count
     bar = progress_bar(float(ts[-1] - ts[0])) if progress else None
     last = (lambda x: x[:, -1]) if batched else (lambda x: x[-1])
@@ -473,9 +477,11 @@ def check_run(run: ClosedLoopRun, t0: float = 0.0) -> None:
         raise SimulationError("the closed-loop solution diverged: non-finite state")
 
 
-def chunk_count(intervals: int, most: int = 25) -> int:
-    """The largest divisor of `intervals` up to `most`: equal chunks share one compilation."""
-    return max(c for c in range(1, most + 1) if intervals % c == 0)
+def chunk_count(intervals: int, most: int = 25, least_length: int = 1) -> int:
+    """The largest divisor of `intervals` up to `most` whose chunks are at least
+    `least_length` intervals long (1 if none): equal chunks share one compilation."""
+    fits = [c for c in range(1, most + 1) if intervals % c == 0 and intervals // c >= least_length]
+    return max(fits, default=1)
 
 
 def progress_bar(total: float):
@@ -497,7 +503,9 @@ def join_runs(runs: list[ClosedLoopRun], axis: int = 0) -> ClosedLoopRun:
     later = (slice(None),) * axis + (slice(1, None),)
 
     def join(*xs):
-        return jnp.concatenate([xs[0]] + [x[later] for x in xs[1:]], axis=axis)
+        # On the host: op by op on the device, each new shape is a new small compile.
+        xs = [np.asarray(x) for x in xs]
+        return np.concatenate([xs[0]] + [x[later] for x in xs[1:]], axis=axis)
 
     return ClosedLoopRun(
         t=join(*[r.t for r in runs]),

@@ -70,6 +70,7 @@ from .multibody import (
     mass_matrix,
     point_position,
 )
+from .programs import stored_program
 from .thrusters import (
     ThrusterParams,
     shaft_power,
@@ -554,12 +555,15 @@ def solve_static_equilibrium(model: VesselModel, q_guess: Array) -> Array:
     return q_guess.at[2:5].set(x)
 
 
-@eqx.filter_jit
-def _equilibrium_and_residual(model: VesselModel, q_guess: Array) -> tuple[Array, Array]:
-    # One compiled program: run op by op, the residual's few hundred small kernels each
-    # compile on first use, seconds of a command's start-up.
+def _equilibrium_with_residual(model: VesselModel, q_guess: Array) -> tuple[Array, Array]:
     q = solve_static_equilibrium(model, q_guess)
     return q, hydrostatic_residual(model, q)
+
+
+# One compiled program, kept across processes with its tracing (`vesselsim.programs`):
+# run op by op, the residual's few hundred small kernels each compile on first use, and
+# tracing it takes seconds of a command's start-up.
+_equilibrium_and_residual = stored_program(_equilibrium_with_residual, "static_equilibrium")
 
 
 def static_equilibrium(model: VesselModel, q_guess=None) -> Float[Array, " n"]:
@@ -608,10 +612,8 @@ def initial_closed_loop_state(
     return _initial_state_at(model, ctrl, q0, crane, wire_state)
 
 
-@eqx.filter_jit
-def _initial_state_at(model, ctrl, q0, crane, wire_state) -> ClosedLoopState:
-    """`initial_closed_loop_state` at a given q0, wire_state already checked; one compiled
-    program (see `_equilibrium_and_residual`)."""
+def _initial_state_from(model, ctrl, q0, crane, wire_state) -> ClosedLoopState:
+    """`initial_closed_loop_state` at a given q0, wire_state already checked."""
     mb, hydro = model.multibody, model.hydro
     m = ctrl.thrusters.position.shape[0]
     eta0 = jnp.stack([q0[0], q0[1], q0[5]])
@@ -652,6 +654,10 @@ def _initial_state_at(model, ctrl, q0, crane, wire_state) -> ClosedLoopState:
         crane=crane_state,
         wire=wire,
     )
+
+
+# One compiled program (see `_equilibrium_and_residual`).
+_initial_state_at = stored_program(_initial_state_from, "initial_state")
 
 
 class ClosedLoopRun(eqx.Module):

@@ -13,13 +13,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..analysis import band_power, rms, wrap
 from ..control.crane import CraneController, default_crane_controller
+from ..programs import stored_program
 from ..reference import (
     SEA_FROM_DEG,
     SEA_HS,
@@ -153,7 +153,12 @@ def run_case_study(
 
         times = []
         tick = time.perf_counter()
-        run = run_in_chunks(solve, state, ts, progress=progress, most=30, timings=times)
+        # Chunks of ≥ 100 saves (50 s) where the run allows, at least two: a chunk's
+        # dispatch and check cost ~0.1 s, and the second chunk's time separates the compile.
+        least = min(100, (ts.shape[0] - 1) // 2)
+        run = run_in_chunks(
+            solve, state, ts, progress=progress, most=30, least_length=least, timings=times
+        )
         wall = time.perf_counter() - tick
         # Equal chunks share one compilation: the first chunk's extra time is the compile.
         compile_time = times[0] - float(np.median(times[1:])) if len(times) > 1 else float("nan")
@@ -195,12 +200,15 @@ def run_case_study(
     return CaseStudyResult(per_case, summary, info, dp, crane)
 
 
-@eqx.filter_jit
-def _solve_case(model, env, dp, state, ts, crane, tol, solver):
+def _solve_one_case(model, env, dp, state, ts, crane, tol, solver):
     """`solve_closed_loop` of one case, tolerances as array leaves (one compilation for any)."""
     return solve_closed_loop(
         model, env, dp, state, ts, crane, solver=solver, rtol=tol[0], atol=tol[1]
     )
+
+
+# Kept across processes with its tracing (`vesselsim.programs`) where the CLI's cache is on.
+_solve_case = stored_program(_solve_one_case, "case_study_solve")
 
 
 def summarise(run: ClosedLoopRun, loaded: bool, dt: float, window=WINDOW) -> dict:
