@@ -79,3 +79,21 @@ def test_without_a_cache_directory_it_is_a_jit(monkeypatch, tmp_path):
 
 def _solve_fixed(spring, x0):
     return _solve(spring, x0, 50)
+
+
+def test_inside_a_transformation_it_is_the_function(store):
+    spring = Spring(jnp.asarray(4.0), jnp.asarray(2.0))
+    x0 = jnp.asarray([1.0, -0.5])
+    program = stored_program(_solve_fixed, "spring")
+
+    def energy(k):
+        return program(Spring(k, spring.mass), x0).mass
+
+    grad = jax.grad(energy)(spring.stiffness)
+    step = 1e-6
+    fd = (energy(spring.stiffness + step) - energy(spring.stiffness - step)) / (2 * step)
+    np.testing.assert_allclose(grad, fd, rtol=1e-6)
+    batched = jax.vmap(energy)(jnp.asarray([4.0, 9.0]))
+    np.testing.assert_allclose(
+        batched[1], _solve(Spring(jnp.asarray(9.0), spring.mass), x0, 50).mass
+    )

@@ -118,6 +118,10 @@ def stored_program(fn: Callable, name: str) -> Callable:
             return jitted(*args)
         dynamic, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree_util.tree_flatten(dynamic)
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):
+            # Inside a transformation (jit, vmap, grad): a stored program has no batching
+            # or derivative rules, and the outer program compiles it in anyway.
+            return jitted(*args)
         key = _key(name, treedef, static, leaves)
         if key not in loaded:
             loaded[key] = _load_or_export(fn, name, key, store, treedef, static, leaves)
