@@ -1,7 +1,7 @@
 """The DP closed loop: station keeping, observer, saturation, anti-windup, gradients."""
 
+import diffrax
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -13,6 +13,11 @@ from vesselsim.reference import default_dp_controller, reference_model
 from vesselsim.simulate import simulate_dp, solve_closed_loop
 from vesselsim.studies import dp_runs
 from vesselsim.system import initial_closed_loop_state
+
+from .finite_differences import (
+    assert_grad_matches_central_differences,
+    assert_jvp_matches_central_differences,
+)
 
 DURATION, DT = 400.0, 0.25  # every run here shares one compiled solve (same shapes)
 TS = jnp.arange(0.0, DURATION + DT / 2, DT)
@@ -87,8 +92,9 @@ def test_anti_windup_reduces_overshoot_after_a_large_step():
     assert overshoot[0] < overshoot[1] - 0.5, overshoot
 
 
-def test_closed_loop_gradients_match_finite_differences():
-    """d RMS-error / d (K_p, K_D, K_I north, observer K₂ scale), smooth variant, fixed step."""
+def _gain_cost(adjoint):
+    """RMS tracking error after a set-point step as a function of θ, the factors on K_p,
+    K_D, K_I north and the observer's K₂ (smooth variant, fixed step)."""
     model = reference_model(crane=False)
     env = Environment(current=[-0.2, 0.0, 0.0])
     base = default_dp_controller(smooth=True)
@@ -112,16 +118,23 @@ def test_closed_loop_gradients_match_finite_differences():
         )
         # Fixed steps keep the cost smooth in θ; 0.1 s is inside the thruster loop's
         # explicit stability limit (0.2 s is not).
-        run = solve_closed_loop(model, env, ctrl, state0, ts, dt=0.1)
+        run = solve_closed_loop(model, env, ctrl, state0, ts, dt=0.1, adjoint=adjoint)
         err = run.state.q[:, jnp.array([0, 1, 5])] - run.signals.eta_d
         return jnp.sqrt(jnp.mean(err[:, 0] ** 2 + err[:, 1] ** 2 + (100 * err[:, 2]) ** 2))
 
-    theta = jnp.ones(4)
-    grad = np.asarray(jax.jit(jax.grad(cost))(theta))
-    cost_jit = jax.jit(cost)
-    for i in range(4):
-        h = 1e-4
-        e = jnp.zeros(4).at[i].set(h)
-        fd = float((cost_jit(theta + e) - cost_jit(theta - e)) / (2 * h))
-        assert fd != 0.0
-        assert abs(grad[i] - fd) <= 1e-3 * abs(fd), (i, grad[i], fd)
+    return cost
+
+
+def test_closed_loop_gradients_match_finite_differences():
+    """Forward mode through the closed-loop solve: each directional derivative of the cost
+    against central differences."""
+    cost = _gain_cost(diffrax.ForwardMode())
+    assert_jvp_matches_central_differences(cost, jnp.ones(4), [1e-4] * 4, rtol=1e-3)
+
+
+@pytest.mark.slow  # ~2.5 min on one core: compiling reverse mode through the solve
+def test_closed_loop_reverse_mode_gradient_matches_finite_differences():
+    """jax.grad (diffrax's checkpointed adjoint, as the tuners use) against central
+    differences."""
+    cost = _gain_cost(None)
+    assert_grad_matches_central_differences(cost, jnp.ones(4), [1e-4] * 4, rtol=1e-3)

@@ -10,6 +10,11 @@ import pytest
 import vesselsim as vs
 from vesselsim.simulate import multibody_vector_field
 
+from .finite_differences import (
+    assert_grad_matches_central_differences,
+    assert_jvp_matches_central_differences,
+)
+
 
 def moving_state():
     q0 = (
@@ -81,7 +86,9 @@ def joint_spring(t, q, omega, args):
     return jnp.zeros(9).at[6:].set(-stiffness * (q[6:] - q_ref) - damping * omega[6:])
 
 
-def test_gradient_wrt_link_mass_and_offset_matches_finite_differences():
+def _link_loss(adjoint):
+    """A 5 s solve's final attitude and energy as a function of θ = (boom mass, jib offset
+    along the boom), fixed step; `adjoint` for diffrax."""
     mb0 = vs.reference_multibody()
     q0, omega0 = moving_state()
     ts = jnp.linspace(0.0, 5.0, 6)
@@ -95,17 +102,28 @@ def test_gradient_wrt_link_mass_and_offset_matches_finite_differences():
             lambda l: l.offset, links[2], jnp.array([1.0, 0.0, 0.0]) * boom_length
         )
         mb = vs.Multibody(mb0.vessel, links)
-        traj = vs.solve_multibody(mb, q0, omega0, ts, joint_spring, args, 9.81, dt=0.025)
+        traj = vs.solve_multibody(
+            mb, q0, omega0, ts, joint_spring, args, 9.81, dt=0.025, adjoint=adjoint
+        )
         return jnp.sum(traj.q[-1, 3:] ** 2) + 1e-9 * traj.kinetic_energy[-1]
 
-    theta = jnp.array([6e3, 15.0])
-    grad = np.asarray(jax.jit(jax.grad(loss))(theta))
-    loss_jit = jax.jit(loss)
-    for i, h in enumerate([6.0, 1e-3]):
-        e = jnp.zeros(2).at[i].set(h)
-        fd = (loss_jit(theta + e) - loss_jit(theta - e)) / (2 * h)
-        assert abs(grad[i] - fd) <= 1e-5 * abs(fd), (i, grad[i], fd)
-        assert abs(fd) > 0
+    return loss
+
+
+LINK_THETA, LINK_STEPS = jnp.array([6e3, 15.0]), (6.0, 1e-3)
+
+
+def test_gradient_wrt_link_mass_and_offset_matches_finite_differences():
+    """Forward mode (jax.jvp) against central differences."""
+    loss = _link_loss(diffrax.ForwardMode())
+    assert_jvp_matches_central_differences(loss, LINK_THETA, LINK_STEPS, rtol=1e-5)
+
+
+@pytest.mark.slow  # ~1.5 min on one core: compiling reverse mode through the solve
+def test_reverse_mode_gradient_wrt_link_mass_and_offset_matches_finite_differences():
+    """jax.grad (diffrax's checkpointed adjoint) against central differences."""
+    loss = _link_loss(None)
+    assert_grad_matches_central_differences(loss, LINK_THETA, LINK_STEPS, rtol=1e-5)
 
 
 def test_second_call_with_new_numbers_does_not_recompile():

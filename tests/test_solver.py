@@ -4,8 +4,8 @@
   (`closed_loop_vector_field`), with and without a wire.
 - The stage Jacobian: the block-tridiagonal factor inverts the dense Jacobian of the stage
   residual that `jax.jacfwd` computes from the residual itself.
-- The solve: the default tolerances agree with the same model solved tightly, and (slow)
-  with diffrax's own KenCarp4 on the dense split.
+- The solve: the case study's default tolerances agree with the same solve at tight ones,
+  and (slow) with diffrax's own KenCarp4 on the dense split.
 """
 
 import diffrax
@@ -86,12 +86,14 @@ def test_stage_matrix_inverts_the_dense_jacobian():
     dense = np.asarray(jax.jacfwd(residual)(w))
     blocks = imex._stage_matrix(loop, c, pos_z + hg * vel_z, vel_z, u_z, damping, hg)
     n = dense.shape[0]
-    columns = []
-    for k in range(n):
-        e = jnp.zeros(n).at[k].set(1.0)
+
+    @jax.jit
+    @jax.vmap
+    def solve(e):  # the block solve of one unit vector
         x_port, x_nodes = blocks.solve(e[:6], e[6:].reshape(-1, 3))
-        columns.append(np.concatenate([np.asarray(x_port), np.asarray(x_nodes).ravel()]))
-    inverse = np.array(columns).T
+        return jnp.concatenate([x_port, x_nodes.ravel()])
+
+    inverse = np.asarray(solve(jnp.eye(n))).T
     # The diagonal blocks reach 10⁴ (k_w (hγ)² / m): agreement to rounding of those.
     np.testing.assert_allclose(dense @ inverse, np.eye(n), atol=1e-7)
 
@@ -107,15 +109,24 @@ def _solve(loop_parts, duration, **options):
 
 
 def test_default_tolerance_agrees_with_a_tight_solve():
-    parts = _setup(True)
-    rough = _solve(parts, 10.0, rtol=3e-4, atol=3e-4)  # the case study's default
-    tight = _solve(parts, 10.0, rtol=1e-8, atol=1e-8)
+    """The case study's loaded case over its first 20 s at its default tolerance (3e-4)
+    against the same at 1e-8. The tolerances are array arguments of one compiled solve,
+    which tests/test_case_study.py and the notebooks run too (the persistent cache)."""
+    from vesselsim.studies.case_study import run_case_study
+
+    runs = {
+        tol: run_case_study(cases=("loaded",), duration=20.0, rtol=tol, atol=tol, progress=False)
+        for tol in (3e-4, 1e-8)
+    }
+    assert runs[3e-4].info["solver"].startswith("KenCarp5 IMEX")  # the default, WireIMEX
+    rough, tight = (runs[tol].runs["loaded"] for tol in (3e-4, 1e-8))
     q_err = np.abs(np.asarray(rough.state.q - tight.state.q)).max(axis=0)
     assert q_err[:3].max() < 2e-3  # position [m]
     assert q_err[3:6].max() < 2e-4  # attitude [rad]
     tension = [np.linalg.norm(np.asarray(r.signals.tip_force), axis=1) for r in (rough, tight)]
     assert np.abs(tension[0] - tension[1]).max() < 5e-3 * tension[1].mean()
-    assert int(tight.num_steps) > 2 * int(rough.num_steps)  # the tolerance is in force
+    steps = [runs[tol].info["steps"]["loaded"] for tol in (3e-4, 1e-8)]
+    assert steps[1] > 2 * steps[0]  # the tolerance is in force
 
 
 @pytest.mark.slow

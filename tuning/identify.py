@@ -389,18 +389,24 @@ def identify(
     sigma = jnp.asarray(NOISE_SIGMA)
     base = reference_model(wire=False)
 
-    def residuals(theta, _):
-        sim = _simulate(_from_theta(theta, fixed), base, ts, inputs, FIT_SOLVER, 1e-6, dt)
+    flat0, unravel = ravel_pytree(_to_theta(initial, groups))
+
+    def residuals(x):
+        sim = _simulate(_from_theta(unravel(x), fixed), base, ts, inputs, FIT_SOLVER, 1e-6, dt)
         return ((sim - y) / sigma[None, :]).ravel()
 
-    theta0 = _to_theta(initial, groups)
+    residuals_and_jacobian = _with_jacobian(residuals)
+
+    def fn(x, _):
+        r, jac = residuals_and_jacobian(x)
+        return r, (r, jac)
+
     verbose = _print_step if progress else False
     solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8, verbose=verbose)
-    sol = optx.least_squares(jax.jit(residuals), solver, theta0, max_steps=max_steps, throw=False)
-    theta = sol.value
-    flat0, unravel = ravel_pytree(theta)
-    jac = jax.jacfwd(lambda x: residuals(unravel(x), None))(flat0)
-    r = residuals(theta, None)
+    sol = optx.least_squares(fn, solver, flat0, has_aux=True, max_steps=max_steps, throw=False)
+    theta = unravel(sol.value)
+    # The residuals and Jacobian at the solution, from the solver's last accepted step.
+    r, jac = sol.aux
     rss = float(r @ r)
     n, p = r.shape[0], flat0.shape[0]
     cov_theta = (rss / (n - p)) * np.linalg.inv(np.asarray(jac.T @ jac))
@@ -426,6 +432,37 @@ def identify(
         n - p,
         bool(sol.result == optx.RESULTS.successful),
     )
+
+
+def _with_jacobian(residuals):
+    """x -> (r, J): the residuals and their Jacobian from one forward-mode pass (`jacfwd`,
+    a column per parameter), with J as the function's own derivative.
+
+    Levenberg–Marquardt linearises the residuals at every step; with this rule its
+    linearisation is a product with the matrix J, so the compiled fit holds one
+    forward-mode solve, and the last accepted step's (r, J) give the standard errors
+    without another compiled solve."""
+
+    def twice(x):
+        r = residuals(x)
+        return r, r
+
+    @jax.jit  # one trace, reused wherever the solver traces the residuals
+    def both(x):
+        jac, r = jax.jacfwd(twice, has_aux=True)(x)
+        return r, jac
+
+    @jax.custom_jvp
+    def residuals_and_jacobian(x):
+        return both(x)
+
+    @residuals_and_jacobian.defjvp
+    def _jvp(primals, tangents):
+        (x,), (dx,) = primals, tangents
+        r, jac = both(x)
+        return (r, jac), (jac @ dx, jnp.zeros_like(jac))
+
+    return residuals_and_jacobian
 
 
 def _print_step(**info):

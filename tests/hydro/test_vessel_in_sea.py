@@ -1,5 +1,6 @@
 """The assembled vessel in calm water, in current and in waves (MODEL.md §5–8, §12)."""
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -12,6 +13,11 @@ from vesselsim.hydro.model import Environment
 from vesselsim.reference import reference_model, reference_sea_state
 from vesselsim.simulate import simulate_free_floating
 from vesselsim.system import static_equilibrium
+
+from ..finite_differences import (
+    assert_grad_matches_central_differences,
+    assert_jvp_matches_central_differences,
+)
 
 RHO, G = 1025.0, 9.81
 L, B, H = 107.0, 22.0, 10.0
@@ -145,8 +151,9 @@ def test_response_in_the_reference_sea(reference_sea_run):
     assert float(traj.q[-1, 0]) < -20.0
 
 
-def test_gradients_through_a_wave_simulation_match_finite_differences():
-    """d/dθ of a 60 s response cost, θ = (Hs, roll damping, heave added mass)."""
+def _wave_response_cost(adjoint):
+    """The mean square roll and heave of a 60 s response as a function of θ = (Hs, roll
+    damping, heave added mass), fixed step; `adjoint` for diffrax."""
     from vesselsim.hydro.sea import sea_state
 
     base = reference_model(crane=False)
@@ -172,15 +179,25 @@ def test_gradients_through_a_wave_simulation_match_finite_differences():
             model.hydro.g,
             model.hydro.added_mass_matrix(6),
             dt=0.05,
+            adjoint=adjoint,
         )
         return jnp.mean(traj.q[:, 3] ** 2) + jnp.mean(traj.q[:, 2] ** 2)
 
     theta = jnp.array([1.5, float(base.hydro.linear_damping[3]), float(base.hydro.added_mass[2])])
-    grad = np.asarray(jax.jit(jax.grad(cost))(theta))
-    cost_jit = jax.jit(cost)
-    for i in range(3):
-        h = 1e-4 * float(theta[i])
-        e = jnp.zeros(3).at[i].set(h)
-        fd = float((cost_jit(theta + e) - cost_jit(theta - e)) / (2 * h))
-        assert fd != 0.0
-        assert abs(grad[i] - fd) <= 1e-4 * abs(fd), (i, grad[i], fd)
+    return cost, theta
+
+
+def test_gradients_through_a_wave_simulation_match_finite_differences():
+    """Forward mode: d/dθ of a 60 s response cost, θ = (Hs, roll damping, heave added
+    mass), against central differences (steps 1e-4 of each component)."""
+    cost, theta = _wave_response_cost(diffrax.ForwardMode())
+    steps = [1e-4 * float(x) for x in theta]
+    assert_jvp_matches_central_differences(cost, theta, steps, rtol=1e-4)
+
+
+@pytest.mark.slow  # ~1.5 min on one core: compiling reverse mode through the solve
+def test_reverse_mode_gradients_through_a_wave_simulation_match_finite_differences():
+    """The same with jax.grad (diffrax's checkpointed adjoint)."""
+    cost, theta = _wave_response_cost(None)
+    steps = [1e-4 * float(x) for x in theta]
+    assert_grad_matches_central_differences(cost, theta, steps, rtol=1e-4)

@@ -138,8 +138,9 @@ def run_case_study(
     states = [initial_closed_loop_state(m, dp, None, crane) for m in models]
     ts = jnp.arange(0.0, duration + dt / 2, dt)
     tol = jnp.asarray([rtol, atol])
-    # Chosen here from the concrete rtol: inside the solve it is an array leaf.
-    solver = default_solver(models[0], rtol)
+    # The tolerances reach the solver inside the solve (`with_tolerances`, array leaves),
+    # so every rtol and atol shares one compilation.
+    solver = default_solver(models[0])
 
     # One case per solve: in a vmapped adaptive solve every case would take the smallest
     # step of any (the unloaded case needs a quarter of the loaded case's steps).
