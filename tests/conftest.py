@@ -14,8 +14,6 @@ tests/test_cpu_stress.py checks that on two CPUs.
 import os
 import tempfile
 
-import pytest
-
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 from vesselsim._xla_flags import add_safe_cpu_flags  # noqa: E402
@@ -33,20 +31,3 @@ os.environ.setdefault("VESSELSIM_CACHE_DIR", tempfile.mkdtemp(prefix="vesselsim-
 from vesselsim.cli import enable_compilation_cache  # noqa: E402
 
 enable_compilation_cache()
-
-
-# Notebooks that compile for minutes on one core: in the slow run (`-m slow`), like the
-# tests of the workflows they demonstrate (tests/tuning: the tuning gradients, the fits).
-SLOW_NOTEBOOKS = {
-    # jax.value_and_grad of the closed-loop tuning cost: ~3 min of XLA compile.
-    "02_tuning.ipynb",
-    # The Levenberg–Marquardt fit through a forward-mode solve: ~2.5 min of compile.
-    "03_identification.ipynb",
-}
-
-
-@pytest.hookimpl(tryfirst=True)  # before `-m` deselects by marker
-def pytest_collection_modifyitems(config, items):
-    for item in items:
-        if item.path.name in SLOW_NOTEBOOKS:
-            item.add_marker(pytest.mark.slow)

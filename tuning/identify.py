@@ -405,7 +405,9 @@ def identify(
     solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8, verbose=verbose)
     sol = optx.least_squares(fn, solver, flat0, has_aux=True, max_steps=max_steps, throw=False)
     theta = unravel(sol.value)
-    # The residuals and Jacobian at the solution, from the solver's last accepted step.
+    # (r, J) from the solver's aux: those of the accepted point before its last step
+    # (optimistix returns the aux one step behind), the solution to within the fit's
+    # tolerances once it has converged (a Cauchy stop on a step below rtol, atol).
     r, jac = sol.aux
     rss = float(r @ r)
     n, p = r.shape[0], flat0.shape[0]
