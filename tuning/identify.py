@@ -442,7 +442,7 @@ def _with_jacobian(residuals):
 
     Levenberg–Marquardt linearises the residuals at every step; with this rule its
     linearisation is a product with the matrix J, so the compiled fit holds one
-    forward-mode solve, and the last accepted step's (r, J) give the standard errors
+    forward-mode solve, and the (r, J) it returns as aux give the standard errors
     without another compiled solve."""
 
     def twice(x):
