@@ -10,13 +10,12 @@ import pytest
 
 from tuning.tune_crane import from_params, to_params
 from vesselsim.cli import main
-from vesselsim.control.crane import default_crane_controller
+from vesselsim.control.crane import default_crane_controller, joint_inertia
 from vesselsim.control.design import (
     CRANE_DESIGN_FIELDS,
     apply_crane_design,
     check_crane_design,
     default_crane_design,
-    joint_inertia,
     load_crane_gains,
     save_crane_gains,
 )

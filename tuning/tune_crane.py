@@ -38,13 +38,12 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from vesselsim.control.crane import CraneController, default_crane_controller
+from vesselsim.control.crane import CraneController, default_crane_controller, joint_inertia
 from vesselsim.control.design import (
     CraneDesign,
     apply_crane_design,
     check_crane_design,
     default_crane_design,
-    joint_inertia,
     load_crane_gains,
     save_crane_gains,
 )

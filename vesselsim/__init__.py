@@ -78,7 +78,7 @@ _EXPORTS = {
         "with_static_tip_load",
     ),
     ".control": ("measurement_noise",),
-    ".control.crane": ("CraneController", "default_crane_controller"),
+    ".control.crane": ("CraneController", "default_crane_controller", "joint_inertia"),
     ".control.design": (
         "CRANE_DESIGN_FIELDS",
         "DESIGN_FIELDS",
@@ -90,7 +90,6 @@ _EXPORTS = {
         "check_design",
         "default_crane_design",
         "default_design",
-        "joint_inertia",
         "load_crane_gains",
         "load_gains",
         "save_crane_gains",

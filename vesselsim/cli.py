@@ -143,7 +143,7 @@ def enable_compilation_cache() -> str:
     )
     jax.config.update("jax_compilation_cache_dir", path)
     # Small kernels too: a run compiles hundreds of them.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return path
 
 

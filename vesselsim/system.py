@@ -62,13 +62,16 @@ from .control.thrust_control import (
     torque_limit,
 )
 from .hydro.model import Environment, Hydrodynamics, hull_loads
+from .hydro.restoring import buoyancy_force
 from .kinematics import beta
 from .multibody import (
     Multibody,
     check_coordinates,
     gravity_quasi_force,
+    inertial_to_body,
     mass_matrix,
     point_position,
+    point_quasi_force,
 )
 from .programs import stored_program
 from .thrusters import (
@@ -530,12 +533,13 @@ def hydrostatic_residual(model: VesselModel, q: Array) -> Array:
     """Net heave force and roll, pitch moments of weights, buoyancy and the hanging wire (3,)."""
     mb, hydro = model.multibody, model.hydro
     tau = gravity_quasi_force(mb, q, hydro.g)
-    zero = jnp.zeros(model.n)
-    tau = tau + ports.vessel_wrench(model.n, sum(hull_loads(hydro, Environment(), 0.0, q, zero)))
+    # In calm water at rest the damping, waves and drift vanish: buoyancy is the hull's
+    # whole load (and the residual's program holds no wave kernel).
+    tau = tau + ports.vessel_wrench(model.n, buoyancy_force(hydro.hull, q, hydro.rho, hydro.g))
     if model.wire is not None:
         force = static_tip_force(model.wire, model.tip_position(q), hydro.rho, hydro.g)
-        kin = ports.kinematics(mb, model.added_mass(), q, zero, tip=model.tip, momentum_rate=False)
-        tau = tau + ports.tip_quasi_force(kin, force)
+        force_b = inertial_to_body(q, force)
+        tau = tau + point_quasi_force(mb, q, mb.n_joints, model.tip, force_b)
     return tau[2:5]
 
 

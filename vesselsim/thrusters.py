@@ -274,6 +274,12 @@ def bollard_point(params: ThrusterParams, rho=RHO_WATER, power=None) -> BollardP
     rho = jnp.asarray(rho, dtype=float)
     power = params.p_max if power is None else jnp.broadcast_to(power, params.p_max.shape)
     check.check_positive("power", power)
+    return _bollard_point(params, rho, power)
+
+
+@eqx.filter_jit  # one program: op by op, the bisections are hundreds of kernels at start-up
+def _bollard_point(params: ThrusterParams, rho, power) -> BollardPoint:
+    """`bollard_point` with its inputs checked."""
     omega_unit = 1.0 / (0.7 * params.radius)  # shaft speed at which u_p = 1 m/s
     two_rho_a = 2.0 * rho * params.area
 

@@ -75,6 +75,13 @@ def _vessel_fixed(mb: Multibody, x_c: Float[Array, " k"]) -> Float[Array, " n"]:
     return jnp.concatenate([jnp.zeros(6), jnp.asarray(x_c, dtype=float)])
 
 
+@eqx.filter_jit  # one program: op by op, B(q) is a few hundred kernels looked up at start-up
+def joint_inertia(mb: Multibody, setpoint) -> Float[Array, " k"]:
+    """B_jj [kg·m²]: the diagonal of the crane block of B at `setpoint` (k,) [rad], vessel
+    at the origin, as `default_crane_gains` places its poles on."""
+    return jnp.diag(mass_matrix(mb, _vessel_fixed(mb, setpoint))[6:, 6:])
+
+
 def _check_joint_vector(mb: Multibody, name: str, value) -> Array:
     value = jnp.asarray(value, dtype=float)
     check.check_shape(name, value, (mb.n_joints,))
@@ -233,7 +240,7 @@ def default_crane_gains(
     check.check_nonnegative("integral_ratio", integral_ratio)
     omega_n = jnp.asarray(omega_n, dtype=float)
     zeta = jnp.asarray(zeta, dtype=float)
-    b_jj = jnp.diag(mass_matrix(mb, _vessel_fixed(mb, q_ref))[6:, 6:])
+    b_jj = joint_inertia(mb, q_ref)
     kp = b_jj * omega_n**2
     kd = 2.0 * zeta * omega_n * b_jj
     ki = kp * omega_n * integral_ratio

@@ -29,7 +29,6 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..multibody import Multibody, mass_matrix
 from ..system import DPController
 from .crane import (
     DEFAULT_CRANE_INTEGRAL_RATIO,
@@ -235,13 +234,6 @@ def check_crane_design(design: CraneDesign, k: int | None = None) -> None:
         "reference_omega": (0.0, np.inf),
     }
     _check_limits(design, CRANE_DESIGN_FIELDS, limits, k, "joint")
-
-
-def joint_inertia(mb: Multibody, setpoint) -> Float[Array, " k"]:
-    """B_jj [kg·m²]: the diagonal of the crane block of B at `setpoint` (k,) [rad], vessel
-    at the origin, as `default_crane_gains` places its poles on."""
-    q = jnp.concatenate([jnp.zeros(6), jnp.asarray(setpoint, dtype=float)])
-    return jnp.diag(mass_matrix(mb, q)[6:, 6:])
 
 
 def apply_crane_design(

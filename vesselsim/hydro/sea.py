@@ -14,6 +14,8 @@ the surface (linear theory, eq. 64–65).
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -130,7 +132,15 @@ def sea_state(
     check_jonswap_parameters(hs, tp, gamma)
     check_finite("direction", direction)
 
-    n = int(n_components)
+    return _jonswap_components(
+        hs, tp, gamma, int(n_components), direction, key, omega_min, omega_max, g
+    )
+
+
+# One compiled program (op by op it is a hundred small kernels, each looked up at start-up).
+@functools.partial(jax.jit, static_argnums=3)
+def _jonswap_components(hs, tp, gamma, n, direction, key, omega_min, omega_max, g) -> SeaState:
+    """The arrays of `sea_state` (inputs already checked); n: the component count."""
     key_omega, key_phase = jax.random.split(key)
     d_omega = (omega_max - omega_min) / n
     lower = omega_min + d_omega * jnp.arange(n, dtype=float)

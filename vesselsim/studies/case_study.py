@@ -130,7 +130,8 @@ def run_case_study(
     q_unloaded = initial_closed_loop_state(reference_model(wire=wire(0.0)), dp).q
     crane = default_crane_controller(models[0].multibody, q_unloaded[6:])
     if crane_design is not None:
-        from ..control.design import apply_crane_design, check_crane_design, joint_inertia
+        from ..control.crane import joint_inertia
+        from ..control.design import apply_crane_design, check_crane_design
 
         check_crane_design(crane_design, crane.setpoint.shape[0])
         inertia = joint_inertia(models[0].multibody, crane.setpoint)
