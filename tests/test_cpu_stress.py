@@ -1,12 +1,12 @@
-"""Closed-loop solves on two CPUs, repeated, single and batched: they finish, and the compiled
-programs call no LAPACK.
+"""Batched closed-loop solves on two CPUs, repeated: they finish, agree from call to call, and
+the compiled program calls no LAPACK.
 
 jaxlib 0.10.0–0.10.2 split batched LAPACK kernels (LU, `eigh`) over XLA:CPU's intra-op
 thread pool and wait inside it; with two or more CPUs a vmapped closed-loop solve could
 deadlock (`vesselsim._xla_flags`). vesselsim no longer pins itself to one CPU, because the
 closed loop's small solves are closed forms and unrolled factorisations (`vesselsim.linalg`,
 the allocation's Gram solve). The hang was intermittent, so the deterministic guard is the
-grep of the compiled programs for LAPACK custom calls; the repeated solves check that the
+grep of the compiled program for LAPACK custom calls; the repeated solves check that the
 runtime, with its full thread pool, gets through them.
 
 Everything runs in a subprocess with a timeout: a deadlocked XLA runtime cannot be
@@ -66,41 +66,37 @@ def run(env):
     return out.state.q, out.signals.thrust_command, out.result == diffrax.RESULTS.successful
 
 
-single, batched = jax.jit(run), jax.jit(jax.vmap(run))
-found = {}
-compiled = {}
-for name, fn, arg in (("single", single, envs[0]), ("batched", batched, batch)):
-    lowered = fn.lower(arg)
-    text = lowered.as_text()
-    targets = set(re.findall(r"custom_call\s*@([\w.]+)", text))
-    found[name] = sorted(c for c in targets if any(k in c.lower() for k in LAPACK))
-    if not found[name] and any(k in text.lower() for k in LAPACK):
-        found[name] = [k for k in LAPACK if k in text.lower()]  # another spelling of a call
-    compiled[name] = lowered.compile()
+# Batched only: the deadlock was in batched LAPACK kernels (a batch of one runs inline).
+lowered = jax.jit(jax.vmap(run)).lower(batch)
+text = lowered.as_text()
+targets = set(re.findall(r"custom_call\s*@([\w.]+)", text))
+found = sorted(c for c in targets if any(k in c.lower() for k in LAPACK))
+if not found and any(k in text.lower() for k in LAPACK):
+    found = [k for k in LAPACK if k in text.lower()]  # another spelling of a call
+batched = lowered.compile()
 print("LAPACK " + json.dumps(found), flush=True)
 compile_time = time.perf_counter() - start - build
 
 start = time.perf_counter()
-first = [compiled["single"](env) for env in envs]
-for i in range(SINGLE_CALLS):
-    jax.block_until_ready(compiled["single"](envs[i % BATCH]))
-for _ in range(BATCHED_CALLS):
-    out = jax.block_until_ready(compiled["batched"](batch))
+first = [np.asarray(x) for x in jax.block_until_ready(batched(batch))]
+for _ in range(BATCHED_CALLS - 1):
+    out = jax.block_until_ready(batched(batch))
 calls = time.perf_counter() - start
 
 q, thrust, ok = (np.asarray(x) for x in out)
 assert np.all(ok), ok
 assert np.all(np.isfinite(q)) and np.all(np.isfinite(thrust))
-for k, (q1, thrust1, _) in enumerate(first):
-    np.testing.assert_allclose(q[k], np.asarray(q1), rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(thrust[k], np.asarray(thrust1), rtol=1e-9, atol=1e-3)
+# The members differ (their seas do), and every call gives the first call's numbers: the
+# runtime's thread pool neither reorders nor races the work.
+assert not np.allclose(q[0], q[1]), "the batch's members should differ"
+np.testing.assert_array_equal(q, first[0])
+np.testing.assert_array_equal(thrust, first[1])
 times = {"build_s": build, "compile_s": compile_time, "calls_s": calls}
 print("RESULT " + json.dumps({"cpus": cpus, "lapack": found} | times))
 """
 
 BATCH = 4
-SINGLE_CALLS = 40
-BATCHED_CALLS = 60  # 240 solves in batches of 4, 284 in all with the single ones
+BATCHED_CALLS = 60  # 240 solves in batches of 4
 
 
 def as_text(output) -> str:
@@ -118,7 +114,7 @@ def stress_run():
     if len(cpus) < 2:
         pytest.skip(f"needs 2 or more CPUs, this process may use {sorted(cpus)}")
     constants = (
-        f"TIMEOUT = {TIMEOUT_S}\nBATCH = {BATCH}\nSINGLE_CALLS = {SINGLE_CALLS}\n"
+        f"TIMEOUT = {TIMEOUT_S}\nBATCH = {BATCH}\n"
         f"BATCHED_CALLS = {BATCHED_CALLS}\nLAPACK = {LAPACK_NAMES!r}\n"
     )
     try:
@@ -145,7 +141,7 @@ def test_compiled_closed_loop_calls_no_lapack(stress_run):
     done, report = stress_run
     assert "LAPACK" in report, f"the stress run failed before compiling:\n{done.stderr[-6000:]}"
     found = report["LAPACK"]
-    assert found == {"single": [], "batched": []}, (
+    assert found == [], (
         f"LAPACK custom calls in the compiled closed loop: {found}; batched LAPACK kernels can "
         "deadlock jaxlib 0.10.x's CPU runtime (use vesselsim.linalg)"
     )
