@@ -96,6 +96,10 @@ def test_stage_matrix_inverts_the_dense_jacobian():
     inverse = np.asarray(solve(jnp.eye(n))).T
     # The diagonal blocks reach 10⁴ (k_w (hγ)² / m): agreement to rounding of those.
     np.testing.assert_allclose(dense @ inverse, np.eye(n), atol=1e-7)
+    # The dense inverse the chord iterations use, from one sweep over all columns.
+    np.testing.assert_allclose(
+        dense @ np.asarray(jax.jit(lambda b: b.inverse())(blocks)), np.eye(n), atol=1e-7
+    )
 
 
 def _solve(loop_parts, duration, **options):

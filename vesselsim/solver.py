@@ -25,10 +25,13 @@ implicit stage, only for:
 Each element force depends on its own end-to-end vector and relative velocity, so the
 Jacobian over (u, V) is block-tridiagonal: a port block, then 3 × 3 node blocks, from one
 `jax.jacfwd` of the per-element law (`wire.element_pull`, vmapped over elements), factored
-by block Thomas with closed-form inverses (no LAPACK). The thrusters' blocks are their own
-3 × 3. Both are built at each stage's guess and used in a fixed number of chord
-iterations; a stage whose estimated remaining error (from the observed contraction) is not
-small rejects the step, as diffrax's implicit solvers do.
+by block Thomas with closed-form inverses (no LAPACK) and inverted by one block-Thomas
+sweep over the identity's columns, so that each chord iteration is one matrix–vector
+product (a sweep per iteration is a chain of 4N dependent 3 × 3 products; the inverse
+made the step 6–8 % faster, timed against the sweeps in one process). The thrusters'
+blocks are their own 3 × 3. Both are built at each stage's guess and used in a fixed
+number of chord iterations; a stage whose estimated remaining error (from the observed
+contraction) is not small rejects the step, as diffrax's implicit solvers do.
 
 Each stage's first guess is the previous stage's solution: the wire sits on its slow
 manifold, so its node velocities move little from stage to stage, where the previous
@@ -242,6 +245,18 @@ class _Blocks(eqx.Module):
             x[i] = self.diag_inv[i] @ (fwd[i] - self.upper[i] @ x[i + 1])
         x_port = self.port_inv @ (r_port - self.port_upper @ x[0])
         return x_port, jnp.stack(x)
+
+    def inverse(self) -> Float[Array, "M M"]:
+        """A⁻¹ over (u, V_1..V_N flattened), M = m0 + 3N: one sweep of `solve` over the
+        identity's columns. A chord iteration is then one matrix–vector product, where a
+        sweep is a chain of 4N dependent 3 × 3 products (each its own kernel)."""
+        m0 = self.port_inv.shape[0]
+        if self.diag_inv is None:
+            return self.port_inv
+        n = m0 + 3 * self.diag_inv.shape[0]
+        eye = jnp.eye(n)
+        x_port, x_nodes = self.solve(eye[:m0], eye[m0:].reshape(-1, 3, n))
+        return jnp.concatenate([x_port, x_nodes.reshape(-1, n)])
 
 
 def _port_forces(u, tip_force, damping, has_wire):
@@ -566,12 +581,18 @@ def _stage_solve(
     thruster_inv = _thruster_matrix(
         loop, z, x, coupling.inflow @ z.p + coupling.inflow_offset, thrust_cmd, hg
     )
+    inverse = blocks.inverse()
+    m0 = u.shape[0]
     sizes = []
     for _ in range(iterations):
         acc, phi, _, _, rates = loads(u, vel, x)
         r_port = u - u_z - hg * (mobility @ phi)
         r_nodes = vel - z.wire.vel - hg * acc if has_wire else None
-        du, dvel = blocks.solve(r_port, r_nodes)
+        if has_wire:
+            d = inverse @ jnp.concatenate([r_port, r_nodes.reshape(-1)])
+            du, dvel = d[:m0], d[m0:].reshape(-1, 3)
+        else:
+            du, dvel = inverse @ r_port, None
         dx = jnp.einsum("iab,bi->ai", thruster_inv, x - x_z - hg * rates)
         u, x = u - du, x - dx
         size = jnp.maximum(
