@@ -168,7 +168,7 @@ def test_batched_solves_call_no_lapack():
     key_q, key_w = jax.random.split(jax.random.key(1))
     q = 0.3 * jax.random.normal(key_q, (4, mb.n))
     omega = 0.2 * jax.random.normal(key_w, (4, mb.n))
-    p = jax.vmap(lambda q, w: (vs.mass_matrix(mb, q) + added) @ w)(q, omega)
+    p = jax.jit(jax.vmap(lambda q, w: (vs.mass_matrix(mb, q) + added) @ w))(q, omega)
     tau = jnp.array([1e5, -2e5, 3e4])
 
     def one(q, p, w):
@@ -182,10 +182,11 @@ def test_batched_solves_call_no_lapack():
     assert not _primitives(jax.make_jaxpr(jax.vmap(one))(q, p, omega).jaxpr) & LAPACK
     out = batched(q, p, omega)
     np.testing.assert_allclose(out[0], omega, rtol=1e-11, atol=1e-13)
+    single, dynamics = jax.jit(one), jax.jit(crane_dynamics)
     for i in range(q.shape[0]):
-        for a, b in zip(out, jax.jit(one)(q[i], p[i], omega[i]), strict=True):
+        for a, b in zip(out, single(q[i], p[i], omega[i]), strict=True):
             np.testing.assert_allclose(a[i], b, rtol=1e-12, atol=1e-14)
-        b_c, c_w, g_c = crane_dynamics(mb, q[i, 6:], omega[i, 6:])
+        b_c, c_w, g_c = dynamics(mb, q[i, 6:], omega[i, 6:])
         lu = np.linalg.solve(np.asarray(b_c), np.asarray(tau - c_w - g_c))
         np.testing.assert_allclose(out[1][i], lu, rtol=1e-11)
 
@@ -196,18 +197,23 @@ def test_power_at_every_port_balances():
     (wire, before the drives' feed-forward) and q̇_cᵀ τ_c (drives)."""
     loop, state = _loaded_loop()
     _, signals = jax.jit(lambda s: system.closed_loop_rhs(10.0, s, loop))(state)
-    kin = ports.kinematics(
-        loop.plant.multibody,
-        loop.plant.added_mass(),
-        state.q,
-        state.p,
-        tip=loop.plant.tip,
-        thruster_points=loop.dp.thrusters.position,
-    )
+    # Compiled, not op by op: each of their few hundred kernels would compile on its own.
+    kin = jax.jit(
+        lambda s: ports.kinematics(
+            loop.plant.multibody,
+            loop.plant.added_mass(),
+            s.q,
+            s.p,
+            tip=loop.plant.tip,
+            thruster_points=loop.dp.thrusters.position,
+        )
+    )(state)
     omega = np.asarray(kin.omega)
     qf = signals.quasi_forces
     nu = omega[0:6]
-    hull = hull_loads(loop.plant.hydro, loop.env, 10.0, state.q, kin.omega)
+    hull = jax.jit(lambda q, w: hull_loads(loop.plant.hydro, loop.env, 10.0, q, w))(
+        state.q, kin.omega
+    )
     for name, wrench in zip(("restoring", "hydrodynamics", "waves", "drift"), hull, strict=True):
         np.testing.assert_allclose(omega @ getattr(qf, name), nu @ np.asarray(wrench), rtol=1e-9)
     thrust = np.asarray(loop.dp.thrusters.direction) * np.asarray(signals.thrust)[:, None]
@@ -216,7 +222,7 @@ def test_power_at_every_port_balances():
     # The drives' feed-forward cancels the load's joint rows: the wire's net power is
     # the tip power less that of the cancelled joint torques.
     force = np.asarray(signals.tip_force)
-    joint_load = np.asarray(ports.tip_quasi_force(kin, signals.tip_force))[6:]
+    joint_load = np.asarray(jax.jit(ports.tip_quasi_force)(kin, signals.tip_force))[6:]
     ff = float(loop.crane.load_feedforward)
     wire_power = np.asarray(kin.tip_velocity_ned) @ force - ff * omega[6:] @ joint_load
     np.testing.assert_allclose(omega @ qf.wire, wire_power, rtol=1e-9)
