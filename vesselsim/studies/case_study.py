@@ -163,8 +163,11 @@ def run_case_study(
         )
         wall = time.perf_counter() - tick
         # Equal chunks share one compilation: the first chunk's extra time is the compile.
-        compile_time = times[0] - float(np.median(times[1:])) if len(times) > 1 else float("nan")
-        stepping = wall - max(compile_time, 0.0) if np.isfinite(compile_time) else wall
+        # A case that reuses an earlier case's program has none (its first chunk can even be
+        # the quicker one: the spread of chunk times is not a negative compile).
+        extra = times[0] - float(np.median(times[1:])) if len(times) > 1 else float("nan")
+        compile_time = max(extra, 0.0) if np.isfinite(extra) else extra
+        stepping = wall - compile_time if np.isfinite(compile_time) else wall
         per_case[case] = jax.tree_util.tree_map(np.asarray, run)
         steps[case] = int(np.asarray(run.num_steps))
         timing[case] = dict(
