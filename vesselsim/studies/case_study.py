@@ -192,7 +192,7 @@ def run_case_study(
         rtol=float(rtol),
         atol=float(atol),
         wall_time_s=wall,
-        compile_time_s=float(sum(max(t["compile_time_s"], 0.0) for t in timing.values())),
+        compile_time_s=float(sum(t["compile_time_s"] for t in timing.values())),
         real_time_factor=float(duration) * len(cases) / stepping_total,
         steps=steps,
         per_case=timing,
