@@ -56,13 +56,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=600.0)
     parser.add_argument("--tol", type=float, nargs="+", default=[3e-4])
+    parser.add_argument("--case", choices=["loaded", "unloaded"], default="loaded")
     args = parser.parse_args()
-    loop, state = case_study_loop(wire=True)
+    loop, state = case_study_loop(wire=True if args.case == "loaded" else 0.0)
     ts = jnp.arange(0.0, args.duration + 0.25, 0.5)
     ref, ref_steps, ref_wall = solve(loop, state, ts, 1e-7, WireIMEX(rtol=1e-7))
     print(
         f"JAX {jax.__version__}, {platform.machine()}, {jax.default_backend()}, float64; "
-        f"loaded case study, {args.duration:g} s"
+        f"{args.case} case study, {args.duration:g} s"
     )
     print(f"  reference (rtol = atol = 1e-7): {ref_steps} steps, {ref_wall:.2f} s")
     for tol in args.tol:

@@ -29,9 +29,14 @@ by block Thomas with closed-form inverses (no LAPACK) and inverted by one block-
 sweep over the identity's columns, so that each chord iteration is one matrix–vector
 product (a sweep per iteration is a chain of 4N dependent 3 × 3 products; the inverse
 made the step 6–8 % faster, timed against the sweeps in one process). The thrusters'
-blocks are their own 3 × 3. Both are built at each stage's guess and used in a fixed
-number of chord iterations; a stage whose estimated remaining error (from the observed
-contraction) is not small rejects the step, as diffrax's implicit solvers do.
+blocks are their own 3 × 3. The wire's is built at each stage's guess and used in a fixed
+number of chord iterations; the thrusters' is rebuilt at each iteration (Newton: nine
+JVPs of a small function). A matrix kept from the guess contracted by only ~0.1 an
+iteration where a thruster works near its torque limit, and those stages failed to
+converge in the unloaded case's crane moves: 6608 steps for the unloaded case study
+where Newton on the thrusters takes 6197, and 12 144 → 11 972 loaded, at no measurable
+cost per step. A stage whose estimated remaining error (from the observed contraction)
+is not small rejects the step, as diffrax's implicit solvers do.
 
 Each stage's first guess is the previous stage's solution: the wire sits on its slow
 manifold, so its node velocities move little from stage to stage, where the previous
@@ -513,7 +518,7 @@ def _with_thruster_states(y, x):
 def _thruster_matrix(loop, y, x, inflow, thrust_cmd, hg):
     """(I − hγ ∂f_T/∂x)⁻¹ per thruster (m, 3, 3) at thruster states x (3, m): each
     thruster's own (ω_p, u_a, z) block (the torque limit switches with ω_p, so the matrix
-    is taken at each stage's own guess)."""
+    is taken at each iteration's own x: Newton)."""
     jac = jax.jacfwd(lambda xx: _thruster_rates(loop, y, xx, thrust_cmd, inflow))(x)  # (3,m,3,m)
     blocks = jnp.einsum("aibi->iab", jac)  # thruster i's own block; others are exactly zero
     return inv3(jnp.eye(3)[None] - hg * blocks)
@@ -578,14 +583,17 @@ def _stage_solve(
     x = _thruster_states(guess)
     pos = z.wire.pos + hg * vel if has_wire else None
     blocks = _stage_matrix(loop, coupling, pos, vel, u, damping, hg)
-    thruster_inv = _thruster_matrix(
-        loop, z, x, coupling.inflow @ z.p + coupling.inflow_offset, thrust_cmd, hg
-    )
+    inflow_z = coupling.inflow @ z.p + coupling.inflow_offset
+    thruster_inv = _thruster_matrix(loop, z, x, inflow_z, thrust_cmd, hg)
     inverse = blocks.inverse()
     m0 = u.shape[0]
     sizes = []
-    for _ in range(iterations):
+    for it in range(iterations):
         acc, phi, _, _, rates = loads(u, vel, x)
+        if it > 0:
+            # Newton on the thrusters: a matrix kept from the guess contracted by only ~0.1
+            # an iteration where a thruster works near its torque limit (`_thruster_matrix`).
+            thruster_inv = _thruster_matrix(loop, z, x, inflow_z, thrust_cmd, hg)
         r_port = u - u_z - hg * (mobility @ phi)
         r_nodes = vel - z.wire.vel - hg * acc if has_wire else None
         if has_wire:
