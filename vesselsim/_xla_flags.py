@@ -19,12 +19,13 @@ programs. To time on one core, run under `taskset -c 1`.
 
 **`--xla_cpu_use_fusion_emitters=false`**: XLA:CPU then emits its fusions with the
 classic elemental emitters, not the MLIR fusion emitters. On the loaded case study's
-solve (60 s, one core of the 2-core x86_64 machine, no persistent cache, fresh process
-each) the backend compile fell from 35–48 s to 19–22 s and a step from 1272–1460 µs to
-1032–1080 µs (one run of five: 1468 µs; the host's noise); the whole case study went
-from 165/306× to 201/370× real time (loaded/unloaded) with the same summary to the last
-printed digit. `--xla_backend_optimization_level=1` cut a further 4–6 s of compile, at
-a step cost that this host's noise did not resolve; it is not set.
+solve (`benchmarks/compile_case_study.py`: 60 s, one core of the 2-core x86_64 machine,
+no persistent cache, a fresh process each) the backend compile fell from 35–48 s to
+19–22 s and a step from 1272–1460 µs to 1032–1080 µs (one run of five: 1468 µs; the
+host's noise); the whole case study went from 165/306× to 201/370× real time
+(loaded/unloaded) with the same summary to the last printed digit.
+`--xla_backend_optimization_level=1` cut a further 4–6 s of compile, at a step cost that
+this host's noise did not resolve; it is not set.
 
 **Two XLA flags** from upstream reports against jaxlib 0.10.2:
 `--xla_cpu_multi_thread_eigen=false` (the Eigen pool wedging on vmapped graphs) and

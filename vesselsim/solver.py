@@ -584,16 +584,13 @@ def _stage_solve(
     pos = z.wire.pos + hg * vel if has_wire else None
     blocks = _stage_matrix(loop, coupling, pos, vel, u, damping, hg)
     inflow_z = coupling.inflow @ z.p + coupling.inflow_offset
-    thruster_inv = _thruster_matrix(loop, z, x, inflow_z, thrust_cmd, hg)
     inverse = blocks.inverse()
     m0 = u.shape[0]
     sizes = []
-    for it in range(iterations):
+    for _ in range(iterations):
         acc, phi, _, _, rates = loads(u, vel, x)
-        if it > 0:
-            # Newton on the thrusters: a matrix kept from the guess contracted by only ~0.1
-            # an iteration where a thruster works near its torque limit (`_thruster_matrix`).
-            thruster_inv = _thruster_matrix(loop, z, x, inflow_z, thrust_cmd, hg)
+        # Newton on the thrusters (see the module docstring).
+        thruster_inv = _thruster_matrix(loop, z, x, inflow_z, thrust_cmd, hg)
         r_port = u - u_z - hg * (mobility @ phi)
         r_nodes = vel - z.wire.vel - hg * acc if has_wire else None
         if has_wire:
