@@ -15,6 +15,7 @@ controller's `smooth` saturations make the whole loop differentiable.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import diffrax
@@ -66,8 +67,9 @@ def _weighted(terms, weights: CostWeights):
     )
 
 
-def member_cost(design: Design, member, ts, base, weights, rtol, atol, dt, max_steps):
-    """(J, terms, ok) of one batch member; ok is False if its solve failed."""
+def member_cost(design: Design, member, ts, base, weights, rtol, atol, dt, max_steps, adjoint=None):
+    """(J, terms, ok) of one batch member; ok is False if its solve failed. adjoint: how
+    diffrax differentiates the solve (default: `solve_closed_loop`'s)."""
     model, env, state0, hold, noise = member
     ctrl = apply_design(design, base)
     run = solve_closed_loop(
@@ -83,10 +85,18 @@ def member_cost(design: Design, member, ts, base, weights, rtol, atol, dt, max_s
         atol=atol,
         dt=dt,
         max_steps=max_steps,
+        adjoint=adjoint,
     )
     terms = member_terms(run, ts, ctrl.allocation.t_max)
     ok = (run.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(run.state.q))
     return _weighted(terms, weights), terms, ok
+
+
+def fixed_step_count(span: tuple[float, float], dt: float) -> int:
+    """The number of steps diffrax takes with the constant step dt [s] over span (t0, t1)
+    [s] (the last one shortened to land on t1), plus one for rounding."""
+    t0, t1 = span
+    return int(math.ceil((t1 - t0) / dt - 1e-9)) + 1
 
 
 @eqx.filter_jit
@@ -97,7 +107,7 @@ def batch_cost(
     rtol=1e-6,
     atol=1e-6,
     dt: float | None = DEFAULT_DT,
-    max_steps=200_000,
+    max_steps: int | None = None,
 ):
     """Mean cost over the batch, with the per-member costs, terms and ok flags.
 
@@ -107,11 +117,28 @@ def batch_cost(
     differentiated and checked by finite differences. The default 0.05 s is the mean step
     of adaptive Tsit5 at rtol 1e-6 on this loop (0.052 s); 0.1 s sits at the edge of
     stability and 0.2 s diverges. None: adaptive steps at rtol, atol.
+    max_steps: the solver's step bound. Default: with a fixed step, its exact count, and
+    reverse mode keeps one checkpoint per step; adaptive, 200 000 steps.
+
+    Why a checkpoint per step: diffrax's default keeps O(log max_steps) of them, and its
+    backward pass then re-runs each step about four times (binomial checkpointing); with
+    one each, a step is re-run once, inside its own reverse-mode pass. That halved the
+    gradient's time (`benchmarks/bench_gradient_cost.py`). The memory is about 1 kB per
+    step and member (the state and the solver's last evaluation): XLA's memory analysis
+    gives 10 MB of temporaries for two members over 300 s at 0.05 s.
     """
     members = (batch.models, batch.envs, batch.states, batch.holds, batch.noises)
+    adjoint = None
+    if max_steps is None and dt is not None:
+        max_steps = fixed_step_count(batch.span, dt)
+        adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
+    elif max_steps is None:
+        max_steps = 200_000
 
     def one(member):
-        return member_cost(design, member, batch.ts, batch.base, weights, rtol, atol, dt, max_steps)
+        return member_cost(
+            design, member, batch.ts, batch.base, weights, rtol, atol, dt, max_steps, adjoint
+        )
 
     cost, terms, ok = jax.vmap(one)(members)
     return jnp.mean(cost), {"cost": cost, "terms": terms, "ok": ok}

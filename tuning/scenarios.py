@@ -102,7 +102,9 @@ class Batch(eqx.Module):
 
     models: `VesselModel`; envs: `Environment`; states: `ClosedLoopState` (at rest in
     hydrostatic equilibrium); holds: `JointHold`; noises: measurement noise
-    interpolations; ts: (T,) save times [s] shared by all; labels: B strings.
+    interpolations; ts: (T,) save times [s] shared by all; labels: B strings; span:
+    (ts[0], ts[-1]) [s] as numbers, so that a fixed-step cost knows its step count when
+    the batch is traced.
     """
 
     models: VesselModel
@@ -113,6 +115,7 @@ class Batch(eqx.Module):
     ts: jnp.ndarray
     base: DPController
     labels: tuple[str, ...] = eqx.field(static=True)
+    span: tuple[float, float] = eqx.field(static=True)
 
     @property
     def size(self) -> int:
@@ -194,7 +197,8 @@ def make_batch(
                         labels.append(f"{case} seed {seed} Hs {h:g} m Tp {t:g} s from {heading:g}°")
     stacked = [_stack([m[i] for m in members]) for i in range(5)]
     models_b, envs_b, states_b, holds_b, noises_b = canonical(tuple(stacked))
-    return Batch(models_b, envs_b, states_b, holds_b, noises_b, ts, base, tuple(labels))
+    span = (float(ts[0]), float(ts[-1]))
+    return Batch(models_b, envs_b, states_b, holds_b, noises_b, ts, base, tuple(labels), span)
 
 
 def add_tuning_arguments(parser, horizon: float) -> None:

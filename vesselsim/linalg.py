@@ -12,6 +12,7 @@ Shapes are static; loops over them unroll at trace time.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -85,6 +86,25 @@ def cholesky_solve(lower: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[A
     return x
 
 
+def factored_spd_solve(
+    a: Float[Array, "n n"], lower: Float[Array, "n n"], b: Float[Array, " n"]
+) -> Float[Array, " n"]:
+    """x (n,) with A x = b for a symmetric positive definite A whose factor L (`cholesky`)
+    the caller already has, differentiated as A⁻¹ rather than through the substitutions.
+
+    The forward value is `cholesky_solve(L, b)`. Derivatives come from
+    `jax.lax.custom_linear_solve`: ẋ = A⁻¹ (ḃ − Ȧ x), and reverse mode is one more solve
+    with the same factor (A is symmetric) and the outer product −x̄ xᵀ for Ā. Why: reverse
+    mode through the unrolled factorisation and substitutions (scatters into L and x)
+    cost about three times this on XLA:CPU, inside every step of a tuning gradient.
+    L is held constant for the derivative (`stop_gradient`): the rule needs only A.
+    """
+    lower = jax.lax.stop_gradient(lower)
+    return jax.lax.custom_linear_solve(
+        lambda v: a @ v, b, lambda _, r: cholesky_solve(lower, r), symmetric=True
+    )
+
+
 def cholesky_columns(a: Float[Array, "n n"]) -> tuple[list[Array], list[Array]]:
     """The columns of L (A = L Lᵀ, A symmetric positive definite) and its diagonal, unrolled.
 
@@ -110,10 +130,19 @@ def spd_solve(a: Float[Array, "n n"], b: Float[Array, " n"]) -> Float[Array, " n
     """x (n,) with A x = b for a small symmetric positive definite A (the inertia B(q)).
 
     `cholesky_columns`, then column-oriented forward and back substitution (each step one
-    scalar and one vector update). Uses the lower triangle of A.
+    scalar and one vector update). The value uses the lower triangle of A; derivatives
+    are those of A⁻¹ b for the whole (symmetric) A, as in `factored_spd_solve`.
     """
-    n = a.shape[0]
-    columns, diagonal = cholesky_columns(a)
+    factor = cholesky_columns(jax.lax.stop_gradient(a))
+    return jax.lax.custom_linear_solve(
+        lambda v: a @ v, b, lambda _, r: _columns_solve(factor, r), symmetric=True
+    )
+
+
+def _columns_solve(factor, b):
+    """x with L Lᵀ x = b for the factor (columns, diagonal) of `cholesky_columns`."""
+    columns, diagonal = factor
+    n = len(columns)
     y = []
     for j in range(n):
         y.append(b[j] / diagonal[j])

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .kinematics import rotation
-from .linalg import cholesky, cholesky_solve
+from .linalg import cholesky, factored_spd_solve
 from .multibody import (
     Chain,
     Multibody,
@@ -152,13 +152,13 @@ def kinematics(
 
     One walk of the link frames gives the `multibody.Chain`; B(q) is its composite-rigid-
     body inertia, ω = (B + B_A)⁻¹ p an unrolled Cholesky solve (no LAPACK, safe under
-    vmap), and f_p one Newton–Euler pass over the chain (`multibody.
-    newton_euler_momentum_rate`: Kirchhoff's form on the vessel rows, ½ ωᵀ ∂B/∂q_j ω on
-    the joint rows).
+    vmap; differentiated as (B + B_A)⁻¹, `linalg.factored_spd_solve`), and f_p one
+    Newton–Euler pass over the chain (`multibody.newton_euler_momentum_rate`: Kirchhoff's
+    form on the vessel rows, ½ ωᵀ ∂B/∂q_j ω on the joint rows).
     """
     at = pose(mb, added_mass, q, tip) if at_pose is None else at_pose
     chain, rot = at.chain, at.rotation
-    omega = cholesky_solve(at.factor, p)
+    omega = factored_spd_solve(at.inertia, at.factor, p)
     f_p = newton_euler_momentum_rate(chain, omega, added_mass) if momentum_rate else None
 
     tip_port, tip_vel_n = None, None

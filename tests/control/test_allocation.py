@@ -57,6 +57,24 @@ def test_square_case_is_the_inverse():
         np.testing.assert_allclose(T, np.linalg.solve(H, tau), rtol=1e-12, atol=1e-6)
 
 
+def test_square_smooth_allocation_is_the_soft_clipped_inverse():
+    """Three thrusters: H T = τ has one solution, so any weights give numpy's H⁻¹ τ, and
+    the smooth variant (which skips the reweighting rounds) is its soft clip."""
+    alloc = ThrustAllocation.from_thrusters(reference_thrusters())
+    H, t_max = np.asarray(alloc.matrix), np.asarray(alloc.t_max)
+    rng = np.random.default_rng(3)
+    for tau in random_taus(5, 1) * 0.2:
+        inverse = np.linalg.solve(H, tau)
+        w_inv = jnp.asarray(rng.uniform(0.01, 100.0, size=3))
+        np.testing.assert_allclose(
+            _weighted_solve(alloc.matrix, w_inv, jnp.asarray(tau)), inverse, rtol=1e-8, atol=1e-6
+        )
+        T = np.asarray(allocate_saturated(alloc, jnp.asarray(tau), smooth=True))
+        # The order-16 rational clip: x / (1 + (x/T_max)^16)^(1/16).
+        clipped = inverse / (1.0 + (inverse / t_max) ** 16) ** (1.0 / 16.0)
+        np.testing.assert_allclose(T, clipped, rtol=1e-10)
+
+
 def test_redundant_case_meets_tau(redundant):
     _, alloc = redundant
     H = np.asarray(alloc.matrix)

@@ -209,12 +209,18 @@ def allocate_saturated(
     w_i ← w_i (1 + (T_i/T_max,i)⁸), which moves load off the thrusters near or above their
     limits (a weight never decreases, so the rounds do not oscillate), then a smooth
     saturation of order 16 (|T_i| < T_max,i strictly). H T_c = τ_c holds approximately,
-    to within the soft clip (≈ 0.2 % for thrusters below 0.8 T_max).
+    to within the soft clip (≈ 0.2 % for thrusters below 0.8 T_max). With m = 3 there is
+    nothing to reweight (H⁻¹ τ_c is the only solution): it is the soft clip of H⁻¹ τ_c.
     """
     matrix, weights, t_max = alloc.matrix, alloc.weights, alloc.t_max
     if smooth:
         thrust = allocate(alloc, tau_c)
-        for _ in range(5 if iterations is None else iterations):
+        # With three thrusters H is square, so H T = τ_c fixes T whatever the weights:
+        # the rounds would return H⁻¹ τ_c again (to round-off). Skipping them takes five
+        # Gram factorisations out of every evaluation, and the most costly part of its
+        # reverse-mode derivative.
+        rounds = 0 if matrix.shape[1] == 3 else (5 if iterations is None else iterations)
+        for _ in range(rounds):
             weights = weights * (1.0 + (thrust / t_max) ** REWEIGHT_ORDER)
             weights = weights / jnp.sum(weights)  # T depends on ratios only: no overflow
             thrust = _weighted_solve(matrix, 1.0 / weights, tau_c)
