@@ -23,6 +23,7 @@ from vesselsim.hydro.sea import (  # noqa: E402
 from vesselsim.hydro.waves import (  # noqa: E402
     BottomGrid,
     PanelMesh,
+    _dirichlet,
     box_bottom_grid,
     wave_excitation,
     wave_excitation_grid,
@@ -301,6 +302,54 @@ def test_singular_case_has_finite_gradients_equal_to_panel_sum():
         for j, r in zip(got, ref, strict=True):
             assert np.all(np.isfinite(np.asarray(j)))
             np.testing.assert_allclose(j, r, atol=1e-9 * np.abs(np.asarray(r)).max())
+
+
+def test_dirichlet_sums_match_direct_sums():
+    """D and D' against Σ m^j e^(m a) summed term by term, in the Taylor and the
+    closed-form branches, past a period of Im a, and with Re(n a/2) beyond ±37 (where
+    e^x − 1 rounds to −1)."""
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 5, 100):
+        for scale in (1e-4, 1e-2, 0.1, 1.0):
+            a = (rng.normal(size=8) + 3j * rng.normal(size=8)) * scale
+            got = _dirichlet(jnp.asarray(a)[None, :], (n,))
+            m = np.arange(n) - 0.5 * (n - 1)
+            terms = np.exp(m[:, None] * a[None, :])
+            for j, value in enumerate(got):
+                ref = np.sum(m[:, None] ** j * terms, axis=0)
+                # The size of the sum's terms (with 1 + |m|^j: D' vanishes for n = 1).
+                size = np.sum((1.0 + np.abs(m[:, None]) ** j) * np.abs(terms), axis=0)
+                assert np.max(np.abs(np.asarray(value)[0] - ref) / size) < 1e-11, (n, scale, j)
+
+
+def test_grid_gradients_match_panel_sum_at_random_poses():
+    """Reverse mode of the closed form against forward mode of the panel sum, in time,
+    position and attitude."""
+
+    def load(x, fn, hull, sea):
+        return fn(hull, sea, x[0], x[1:4], rotation(x[4:7]), ADDED)
+
+    jac_grid = jax.jit(jax.jacrev(load), static_argnums=1)
+    jac_mesh = jax.jit(jax.jacfwd(load), static_argnums=1)
+    rng = np.random.default_rng(8)
+    for trial in range(4):
+        sea = make_sea(1.5, 8.0, 3.0, 50, rng.uniform(-np.pi, np.pi), jax.random.PRNGKey(trial))
+        x = jnp.array(
+            [
+                rng.uniform(0.0, 300.0),
+                *rng.uniform(-50.0, 50.0, 2),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-0.15, 0.15),
+                rng.uniform(-0.08, 0.08),
+                rng.uniform(-np.pi, np.pi),
+            ]
+        )
+        got = np.asarray(jac_grid(x, wave_excitation_grid, GRID, sea))
+        ref = np.asarray(jac_mesh(x, wave_excitation_mesh, MESH, sea))
+        for row in range(6):  # each load component against its own scale
+            scale = np.abs(ref[row]).max()
+            assert scale > 0
+            np.testing.assert_allclose(got[row], ref[row], atol=1e-9 * scale)
 
 
 # ------------------------------------------------- input checks

@@ -271,12 +271,14 @@ def _csinh_ccosh(z):
 
     Built on one `expm1` instead of `sinh` and `cosh`, which cost about four times as much
     on XLA's CPU backend; sinh x = (e^x − 1)(1 + e^−x)/2 keeps full relative accuracy as
-    x → 0. Fine for |Re z| < 700 (no overflow).
+    x → 0. Evaluated at |x| (sinh odd, cosh even): at x < −37, e^x − 1 rounds to −1 and
+    e^−x = 1/(1 + (e^x − 1)) would divide by zero. Fine for |Re z| < 700 (no overflow).
     """
     x, y = jnp.real(z), jnp.imag(z)
-    em = jnp.expm1(x)
-    inv = 1.0 / (1.0 + em)  # e^−x
-    shx = 0.5 * em * (1.0 + inv)
+    negative = x < 0
+    em = jnp.expm1(jnp.where(negative, -x, x))
+    inv = 1.0 / (1.0 + em)  # e^−|x|
+    shx = 0.5 * em * (1.0 + inv) * jnp.where(negative, -1.0, 1.0)
     chx = 0.5 * (1.0 + em + inv)
     sy, cy = jnp.sin(y), jnp.cos(y)
     return jax.lax.complex(shx * cy, chx * sy), jax.lax.complex(chx * cy, shx * sy)
