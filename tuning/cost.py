@@ -122,8 +122,9 @@ def batch_cost(
 
     Why a checkpoint per step: diffrax's default keeps O(log max_steps) of them, and its
     backward pass then re-runs each step about four times (binomial checkpointing); with
-    one each, a step is re-run once, inside its own reverse-mode pass. That halved the
-    gradient's time (`benchmarks/bench_gradient_cost.py`). The memory is about 1 kB per
+    one each, a step is re-run once, inside its own reverse-mode pass. On the
+    `benchmarks/bench_gradient_cost.py` batch cut to 60 s, that took the gradient from
+    6.5 s to 4.6 s (one core). The memory is about 1 kB per
     step and member (the state and the solver's last evaluation): XLA's memory analysis
     gives 10 MB of temporaries for two members over 300 s at 0.05 s.
     """
