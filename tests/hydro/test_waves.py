@@ -352,6 +352,29 @@ def test_grid_gradients_match_panel_sum_at_random_poses():
             np.testing.assert_allclose(got[row], ref[row], atol=1e-9 * scale)
 
 
+def test_grid_derivatives_in_hull_dimensions_match_panel_sum_both_modes():
+    """Forward and reverse mode of the closed form (its written-out derivative) in the
+    bottom's length, beam, keel depth and centre, against forward mode of the panel sum
+    on the same grid's mesh, at a rolled and pitched pose in oblique waves."""
+    sea = make_sea(2.0, 7.0, 3.0, 40, 0.6, jax.random.PRNGKey(4))
+    rot = rotation(jnp.array([0.08, -0.05, 0.3]))
+    pos = jnp.array([3.0, -2.0, 0.4])
+
+    def load(dims, fn, as_mesh):
+        grid = box_bottom_grid(dims[0], dims[1], dims[2], 100, 5, centre_x=dims[3])
+        hull = grid.to_mesh() if as_mesh else grid
+        return fn(hull, sea, 12.0, pos, rot, ADDED)
+
+    dims = jnp.array([L, B, T0, 1.5])
+    ref = np.asarray(jax.jit(jax.jacfwd(load), static_argnums=(1, 2))(dims, excite_mesh, True))
+    for mode in (jax.jacfwd, jax.jacrev):
+        got = np.asarray(jax.jit(mode(load), static_argnums=(1, 2))(dims, excite_grid, False))
+        for row in range(6):
+            scale = np.abs(ref[row]).max()
+            assert scale > 0
+            np.testing.assert_allclose(got[row], ref[row], atol=1e-9 * scale, err_msg=str(mode))
+
+
 # ------------------------------------------------- input checks
 
 
