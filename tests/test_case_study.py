@@ -73,19 +73,33 @@ def test_cli_writes_every_output(two_runs, tmp_path, capsys):
     assert "| dp_gains | default |" in report and "| crane_gains | default |" in report
 
 
-@pytest.mark.parametrize(
-    "argv, message",
-    [
-        (["--duration", "-5"], "--duration must be > 0 s, got -5.0"),
-        (["--case", "heavy"], "--case must be loaded, unloaded or both, got 'heavy'"),
-        (["--hs", "-1"], "--hs must be >= 0 m, got -1.0"),
-        (["--tp", "0"], "--tp must be > 0 s, got 0.0"),
-        (["--out", "/proc/vesselsim-cannot-write"], "cannot be written"),
-    ],
-)
-def test_bad_input_gives_one_line_and_exit_code_2(argv, message, capsys):
-    code = cli.main(["case-study", *argv])
-    err = capsys.readouterr().err
-    assert code == 2
-    assert message in err
-    assert err.count("\n") == 1 and "Traceback" not in err
+def test_a_rerun_into_the_same_folder_leaves_only_its_own_files(two_runs, tmp_path, capsys):
+    """case-study --out D, then case-study --case unloaded --out D: the loaded case's
+    figures go, and the printed list is exactly the folder's files."""
+    out = tmp_path / "cs"
+    base = ["case-study", "--duration", str(DURATION), "--seed", "4", "--out", str(out)]
+    assert cli.main(base) == 0
+    assert (out / "fig20_tension.png").exists()
+    capsys.readouterr()
+    assert cli.main([*base, "--case", "unloaded"]) == 0
+    names = sorted(p.name for p in out.iterdir() if p.name != ".vesselsim-outputs")
+    assert "fig18_differences.png" not in names and "fig20_tension.png" not in names
+    assert set(json.loads((out / "summary.json").read_text())) == {"unloaded"}
+    printed = capsys.readouterr().out
+    line = next(x for x in printed.splitlines() if "wrote" in x)
+    assert line.split(": ", 1)[1].split(", ") == names
+    assert f"wrote {len(names)} files" in line
+
+
+def test_summary_has_validity_entries_and_they_pass_in_the_reference_sea(two_runs):
+    result, _ = two_runs
+    for case in ("loaded", "unloaded"):
+        entries = result.summary[case]["validity"]
+        assert [e["check"] for e in entries] == [
+            "sea",
+            "roll",
+            "speed",
+            "position_hold",
+            "thrust_saturation",
+        ]
+        assert all(e["ok"] for e in entries), entries

@@ -172,7 +172,12 @@ def test_summary_json_round_trips(tmp_path, no_figures):
     result = _result()
     paths = io.write_results(result, tmp_path)
     assert json.loads(paths["summary"].read_text()) == result.summary
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.md", "results.nc", "summary.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        ".vesselsim-outputs",
+        "report.md",
+        "results.nc",
+        "summary.json",
+    ]
 
 
 def test_time_grids_must_match():
@@ -201,14 +206,16 @@ def test_interrupted_figures_leave_no_results(tmp_path, monkeypatch):
     def interrupted(result, out_dir):
         raise KeyboardInterrupt
 
+    out = tmp_path / "out"
+    monkeypatch.setattr(figures, "write_figures", lambda result, out_dir: {})
+    io.write_results(_result(), out)  # an earlier, complete run
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
     monkeypatch.setattr(figures, "write_figures", interrupted)
-    previous = tmp_path / "results.nc"
-    previous.write_bytes(b"an earlier, complete file")
     with pytest.raises(KeyboardInterrupt):
-        io.write_results(_result(), tmp_path)
-    # The earlier file is untouched; no summary, report or temporary file appears.
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.nc"]
-    assert previous.read_bytes() == b"an earlier, complete file"
+        io.write_results(_result(("unloaded",)), out)
+    # The earlier run's files are untouched; no temporary folder is left beside them.
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
 # --- Report and table -------------------------------------------------------------------

@@ -20,6 +20,7 @@ from vesselsim.control.design import (
     save_crane_gains,
 )
 from vesselsim.reference import reference_crane_angles, reference_model
+from vesselsim.user_input import run_command
 
 
 @pytest.fixture(scope="module")
@@ -98,8 +99,8 @@ def test_crane_gains_file_round_trip_and_bad_files(tmp_path):
 
 
 def test_case_study_crane_gains_option_refuses_a_bad_file(tmp_path, capsys):
-    code = main(
-        ["case-study", "--crane-gains", str(tmp_path / "none.json"), "--out", str(tmp_path)]
-    )
-    assert code != 0
-    assert "--crane-gains: crane gains file" in capsys.readouterr().err
+    argv = ["case-study", "--crane-gains", str(tmp_path / "none.json"), "--out", str(tmp_path)]
+    code = run_command("vesselsim", main, argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "--crane-gains" in err and "does not exist" in err

@@ -18,6 +18,7 @@ from vesselsim.control.design import (
     save_gains,
 )
 from vesselsim.reference import default_dp_controller
+from vesselsim.user_input import run_command
 
 
 def test_the_default_design_is_the_default_controller():
@@ -91,6 +92,8 @@ def test_bad_files_and_design_period(tmp_path):
 
 
 def test_case_study_gains_option_refuses_a_bad_file(tmp_path, capsys):
-    code = main(["case-study", "--gains", str(tmp_path / "none.json"), "--out", str(tmp_path)])
+    argv = ["case-study", "--gains", str(tmp_path / "none.json"), "--out", str(tmp_path)]
+    code = run_command("vesselsim", main, argv)
+    err = capsys.readouterr().err
     assert code == 2
-    assert "--gains: gains file" in capsys.readouterr().err
+    assert "--gains" in err and "does not exist" in err

@@ -28,6 +28,8 @@ Run: python -m tuning.identify --help
 from __future__ import annotations
 
 import argparse
+import io
+import os
 import pathlib
 import sys
 from dataclasses import dataclass
@@ -49,6 +51,16 @@ from vesselsim.system import (
     free_floating_force,
     solve_static_equilibrium,
 )
+from vesselsim.user_input import (
+    ArgumentParser,
+    input_file,
+    number,
+    output_file,
+    partial_output,
+    run_command,
+    write_file_atomically,
+)
+from vesselsim.user_input import seed as check_seed
 from vesselsim.wire import PayloadParams, WireParams, with_static_tip_load
 
 from .scenarios import quasi_static_load_model, reference_pose, with_tip_mass
@@ -81,6 +93,7 @@ DOF = np.array([0, 1, 5])  # surge, sway, yaw in the 6-DOF vessel vectors
 DATA_SOLVER, DATA_RTOL = diffrax.Tsit5(), 1e-9
 FIT_SOLVER = diffrax.Kvaerno5(root_finder=optx.Newton(rtol=1e-6, atol=1e-6))
 FIT_DT = 1.0
+DURATION_RANGE = (50.0, 86_400.0)  # s: the simulated test (`main`)
 
 
 @dataclass(frozen=True)
@@ -184,7 +197,6 @@ def _check_columns(names: set, path) -> None:
 def save_measurements(data: Measurements, path) -> pathlib.Path:
     """Write `data` as CSV (or NetCDF for a .nc path) in the COLUMNS layout."""
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     table = np.column_stack([data.t, data.outputs, data.inputs])
     if path.suffix.lower() == ".nc":
         import xarray as xr
@@ -195,10 +207,15 @@ def save_measurements(data: Measurements, path) -> pathlib.Path:
                 for i, name in enumerate(COLUMNS)
             }
         )
-        ds.to_netcdf(path)
-    else:
-        np.savetxt(path, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.10g")
-    return path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Through a temporary file and one rename, as `write_file_atomically`.
+        with partial_output(path.with_name(f".{path.name}.partial")) as tmp:
+            ds.to_netcdf(tmp)
+            os.replace(tmp, path)
+        return path
+    text = io.StringIO()
+    np.savetxt(text, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.10g")
+    return write_file_atomically(path, text.getvalue())
 
 
 # --- The model with the parameters ------------------------------------------------------
@@ -505,7 +522,7 @@ def format_fit(fit: Fit, truth: dict | None = None, groups=GROUPS) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m tuning.identify",
         description="Least-squares identification of damping, added mass, payload mass and "
         "current from a thruster test (simulated, or your CSV / NetCDF file).",
@@ -517,37 +534,59 @@ def build_parser() -> argparse.ArgumentParser:
         "default: simulate the test",
     )
     parser.add_argument("--groups", nargs="+", default=list(GROUPS), choices=list(GROUPS))
-    parser.add_argument("--duration", type=float, default=300.0, help="simulated test [s]")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=300.0,
+        help=f"simulated test [s], in [{DURATION_RANGE[0]:g}, {DURATION_RANGE[1]:g}]",
+    )
     parser.add_argument("--no-noise", action="store_true", help="simulate without noise")
-    parser.add_argument("--seed", type=int, default=0, help="noise seed")
-    parser.add_argument("--save-data", default=None, help="write the simulated test here")
+    parser.add_argument("--seed", type=int, default=0, help="noise seed, in [0, 2^32 - 1]")
+    parser.add_argument(
+        "--save-data",
+        default=None,
+        metavar="FILE",
+        help="write the simulated test here (.csv, or .nc for NetCDF)",
+    )
     return parser
 
 
 def main(argv=None) -> int:
+    """The command line; every argument is checked before a model is built (ValueError
+    naming the option)."""
     args = build_parser().parse_args(argv)
-    try:
+    duration = number(
+        "--duration", args.duration, low=DURATION_RANGE[0], high=DURATION_RANGE[1], unit="s"
+    )
+    noise_seed = check_seed("--seed", args.seed)
+    groups = list(dict.fromkeys(args.groups))
+    save = None
+    if args.save_data is not None:
         if args.data is not None:
-            data = load_measurements(args.data)
-            truth = None
-        else:
-            if not args.duration >= 50.0:
-                raise ValueError(f"--duration must be >= 50 s, got {args.duration}")
-            print(
-                f"identify: simulating a {args.duration:g} s thruster test "
-                f"({'no noise' if args.no_noise else 'with measurement noise'})"
-            )
-            data = simulate_experiment(args.duration, noise=not args.no_noise, seed=args.seed)
-            truth = truth_parameters()
-            if args.save_data:
-                print(f"  wrote {save_measurements(data, args.save_data)}")
-        print(f"identify: fitting {', '.join(args.groups)} to {data.t.shape[0]} samples")
-        fit = identify(data, args.groups)
-    except ValueError as err:
-        print(f"identify: error: {err}", file=sys.stderr)
-        return 2
-    print(format_fit(fit, truth, args.groups))
-    if "payload" in args.groups:
+            raise ValueError("--save-data writes a simulated test; it cannot go with --data")
+        save = output_file("--save-data", args.save_data)
+        if save.suffix.lower() not in (".csv", ".nc"):
+            raise ValueError(f"--save-data {str(save)!r} must end in .csv or .nc")
+    if args.data is not None:
+        path = input_file("--data", args.data)
+        try:
+            data = load_measurements(path)
+        except (ValueError, OSError) as err:
+            raise ValueError(f"--data: {err}") from None
+        truth = None
+    else:
+        print(
+            f"identify: simulating a {duration:g} s thruster test "
+            f"({'no noise' if args.no_noise else 'with measurement noise'})"
+        )
+        data = simulate_experiment(duration, noise=not args.no_noise, seed=noise_seed)
+        truth = truth_parameters()
+        if save is not None:
+            print(f"  wrote {save_measurements(data, save)}")
+    print(f"identify: fitting {', '.join(groups)} to {data.t.shape[0]} samples")
+    fit = identify(data, groups)
+    print(format_fit(fit, truth, groups))
+    if "payload" in groups:
         payload = identified_payload({"payload": fit.value("payload_mass")})
         print(
             f"  payload for the case study: dry mass {float(payload.mass):.6g} kg "
@@ -557,4 +596,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command("identify", main, interrupt=True))

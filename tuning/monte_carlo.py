@@ -43,9 +43,33 @@ from vesselsim.reference import (
 )
 from vesselsim.simulate import canonical, default_solver, solve_closed_loop
 from vesselsim.system import initial_closed_loop_state
+from vesselsim.user_input import (
+    ArgumentParser,
+    check_replaceable,
+    integer,
+    number,
+    replaced_folder,
+    run_command,
+    written_files,
+)
 from vesselsim.wire import PayloadParams
 
-from .scenarios import add_payload_argument, payload_argument
+from .scenarios import (
+    HORIZON_MAX,
+    add_payload_argument,
+    payload_argument,
+    seeds_argument,
+)
+
+# The options' ranges: generous for real use, they refuse what no lift or run could be.
+HS_RANGE = (0.0, 20.0)  # m: significant wave height
+TP_RANGE = (2.0, 30.0)  # s: peak period
+RELATIVE_MAX = 360.0  # deg: wave direction relative to the bow, either sense
+CHUNK_MAX = 4096  # members per batched solve
+MEMBERS_MAX = 100_000  # sea states (seeds x Hs x Tp x directions) in one run
+ROLL_LIMIT_MAX = 90.0  # deg
+TENSION_LIMIT_MAX = 1e5  # kN
+FOOTPRINT_LIMIT_MAX = 1e3  # m
 
 STATS = {
     "max_roll_deg": "max |roll| [deg]",
@@ -398,54 +422,124 @@ def write_results(stats, info, rows, limits: Limits, out) -> list[pathlib.Path]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m tuning.monte_carlo",
         description="Batched Monte Carlo of the loaded lift over sea states, with the "
         "operability table and heat-map.",
     )
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     parser.add_argument(
-        "--hs", type=float, nargs="+", default=[1.0, 2.0], help="significant wave heights [m]"
+        "--seeds", type=int, nargs="+", default=[0, 1, 2, 3], help="sea-state seeds, distinct"
     )
     parser.add_argument(
-        "--tp", type=float, nargs="+", default=[6.0, 8.0, 10.0, 12.0], help="peak periods [s]"
+        "--hs",
+        type=float,
+        nargs="+",
+        default=[1.0, 2.0],
+        help=f"significant wave heights [m], in [{HS_RANGE[0]:g}, {HS_RANGE[1]:g}]",
+    )
+    parser.add_argument(
+        "--tp",
+        type=float,
+        nargs="+",
+        default=[6.0, 8.0, 10.0, 12.0],
+        help=f"peak periods [s], in [{TP_RANGE[0]:g}, {TP_RANGE[1]:g}]",
     )
     parser.add_argument(
         "--relative",
         type=float,
         nargs="+",
         default=[0.0, 90.0],
-        help="wave direction relative to the bow [deg]",
+        help=f"wave direction relative to the bow [deg], in [-{RELATIVE_MAX:g}, {RELATIVE_MAX:g}]",
     )
-    parser.add_argument("--horizon", type=float, default=300.0, help="simulated time [s]")
     parser.add_argument(
-        "--settle", type=float, default=100.0, help="start transient left out of the statistics [s]"
+        "--horizon",
+        type=float,
+        default=300.0,
+        help=f"simulated time [s], in (0, {HORIZON_MAX:g}]",
     )
-    parser.add_argument("--chunk", type=int, default=64, help="members per batched solve")
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=100.0,
+        help="start transient left out of the statistics [s], >= 0 and < --horizon",
+    )
+    parser.add_argument(
+        "--chunk", type=int, default=64, help=f"members per batched solve, in [1, {CHUNK_MAX}]"
+    )
     add_payload_argument(parser)
-    parser.add_argument("--max-roll", type=float, default=3.0, help="limit [deg]")
-    parser.add_argument("--max-tension", type=float, default=1000.0, help="limit [kN]")
-    parser.add_argument("--max-footprint", type=float, default=2.0, help="limit [m]")
-    parser.add_argument("--out", default="results/monte-carlo", help="output directory")
+    parser.add_argument(
+        "--max-roll", type=float, default=3.0, help=f"limit [deg], in (0, {ROLL_LIMIT_MAX:g}]"
+    )
+    parser.add_argument(
+        "--max-tension",
+        type=float,
+        default=1000.0,
+        help=f"limit [kN], in (0, {TENSION_LIMIT_MAX:g}]",
+    )
+    parser.add_argument(
+        "--max-footprint",
+        type=float,
+        default=2.0,
+        help=f"limit [m], in (0, {FOOTPRINT_LIMIT_MAX:g}]",
+    )
+    parser.add_argument(
+        "--out",
+        default="results/monte-carlo",
+        help="output folder: new, empty, or one an earlier run wrote (its files are replaced)",
+    )
     return parser
 
 
+def _values(name: str, values, low: float, high: float, unit: str) -> list[float]:
+    return [number(name, v, low=low, high=high, unit=unit) for v in values]
+
+
 def main(argv=None) -> int:
+    """The command line; every argument is checked before a model is built (ValueError
+    naming the option)."""
     args = build_parser().parse_args(argv)
-    try:
-        payload = payload_argument(args)
-        limits = Limits(args.max_roll, args.max_tension, args.max_footprint)
-        grid = sea_grid(args.seeds, args.hs, args.tp, args.relative)
-        print(
-            f"monte carlo: {len(grid['seed'])} sea states x {args.horizon:g} s, "
-            f"chunks of {min(args.chunk, len(grid['seed']))}"
+    seeds = seeds_argument("--seeds", args.seeds)
+    hs = _values("--hs", args.hs, *HS_RANGE, "m")
+    tp = _values("--tp", args.tp, *TP_RANGE, "s")
+    relative = _values("--relative", args.relative, -RELATIVE_MAX, RELATIVE_MAX, "deg")
+    members = len(seeds) * len(hs) * len(tp) * len(relative)
+    if members > MEMBERS_MAX:
+        raise ValueError(
+            f"--seeds x --hs x --tp x --relative is {members} sea states; at most "
+            f"{MEMBERS_MAX} are allowed"
         )
-        stats, info = measure_real_time_factors(
-            grid, args.horizon, args.settle, args.chunk, payload=payload
-        )
-    except ValueError as err:
-        print(f"monte_carlo: error: {err}", file=sys.stderr)
-        return 2
+    horizon = number("--horizon", args.horizon, low=0.0, low_open=True, high=HORIZON_MAX, unit="s")
+    settle = number("--settle", args.settle, low=0.0, high=horizon, high_open=True, unit="s")
+    chunk = integer("--chunk", args.chunk, low=1, high=CHUNK_MAX)
+    payload = payload_argument(args)
+    limits = Limits(
+        number(
+            "--max-roll", args.max_roll, low=0.0, low_open=True, high=ROLL_LIMIT_MAX, unit="deg"
+        ),
+        number(
+            "--max-tension",
+            args.max_tension,
+            low=0.0,
+            low_open=True,
+            high=TENSION_LIMIT_MAX,
+            unit="kN",
+        ),
+        number(
+            "--max-footprint",
+            args.max_footprint,
+            low=0.0,
+            low_open=True,
+            high=FOOTPRINT_LIMIT_MAX,
+            unit="m",
+        ),
+    )
+    out = check_replaceable("--out", args.out)
+    grid = sea_grid(seeds, hs, tp, relative)
+    print(
+        f"monte carlo: {len(grid['seed'])} sea states x {horizon:g} s, "
+        f"chunks of {min(chunk, len(grid['seed']))}"
+    )
+    stats, info = measure_real_time_factors(grid, horizon, settle, chunk, payload=payload)
     rows = operability(stats, limits)
     print(format_operability(rows, limits))
     print(
@@ -461,10 +555,11 @@ def main(argv=None) -> int:
             "not operable",
             file=sys.stderr,
         )
-    paths = write_results(stats, info, rows, limits, args.out)
-    print(f"wrote {', '.join(str(p) for p in paths)}")
+    with replaced_folder("--out", out) as tmp:
+        write_results(stats, info, rows, limits, tmp)
+    print(f"wrote {', '.join(str(out / name) for name in written_files(out))}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command("monte_carlo", main, interrupt=True))

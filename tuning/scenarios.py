@@ -39,6 +39,8 @@ from vesselsim.system import (
     default_joint_hold,
     initial_closed_loop_state,
 )
+from vesselsim.user_input import integer, number
+from vesselsim.user_input import seed as seed_value
 from vesselsim.wire import PayloadParams, WireParams, static_tip_load
 
 CASES = ("unloaded", "loaded")
@@ -201,10 +203,51 @@ def make_batch(
     return Batch(models_b, envs_b, states_b, holds_b, noises_b, ts, base, tuple(labels), span)
 
 
+#: Upper bounds of the tuners' and the Monte Carlo's options: generous for real use, they
+#: refuse runs that could never finish (a day of simulated time, a 1000 t load, ...).
+HORIZON_MAX = 86_400.0  # s
+PAYLOAD_MASS_MAX = 1e6  # kg
+ITERATIONS_MAX = 10_000
+LEARNING_RATE_MAX = 1.0  # in θ: the relative change of a gain per step
+SEEDS_MAX = 1_000  # values per seed option
+
+
+def seeds_argument(name: str, values) -> list[int]:
+    """The seeds of option `name`: each in [0, 2³² − 1], distinct, at most SEEDS_MAX."""
+    values = list(values)
+    if len(values) > SEEDS_MAX:
+        raise ValueError(f"{name} takes at most {SEEDS_MAX} seeds, got {len(values)}")
+    seeds = [seed_value(name, v) for v in values]
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:
+        raise ValueError(f"{name} must not repeat a seed, got {repeated} more than once")
+    return seeds
+
+
+def horizon_argument(name: str, value, low: float = 1.0) -> float:
+    """A simulated time [s] in [low, HORIZON_MAX]."""
+    return number(name, value, low=low, high=HORIZON_MAX, unit="s")
+
+
+def step_count_argument(horizon: float, dt: float, most: int, dt_name: str = "--dt") -> None:
+    """ValueError naming --horizon and `dt_name` if the fixed steps over the horizon are
+    more than `most` (the solve's step bound) or the step is longer than the horizon."""
+    if dt > horizon:
+        raise ValueError(f"{dt_name} ({dt:g} s) must not exceed --horizon ({horizon:g} s)")
+    steps = horizon / dt
+    if steps > most:
+        raise ValueError(
+            f"--horizon {horizon:g} s at {dt_name} {dt:g} s is {steps:.0f} fixed steps; at most "
+            f"{most} are allowed (a shorter --horizon or a longer {dt_name})"
+        )
+
+
 def add_tuning_arguments(parser, horizon: float) -> None:
     """The options every tuner shares: tuning and held-out seeds, the cost horizon [s] and
     the payload of the loaded case."""
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="tuning seeds")
+    parser.add_argument(
+        "--seeds", type=int, nargs="+", default=[0, 1], help="tuning seeds, in [0, 2^32 - 1]"
+    )
     parser.add_argument(
         "--heldout-seeds",
         type=int,
@@ -212,8 +255,34 @@ def add_tuning_arguments(parser, horizon: float) -> None:
         default=[100, 101],
         help="seeds never seen in tuning, for the comparison with the defaults",
     )
-    parser.add_argument("--horizon", type=float, default=horizon, help="cost horizon [s]")
+    parser.add_argument(
+        "--horizon",
+        type=float,
+        default=horizon,
+        help=f"cost horizon [s], in [1, {HORIZON_MAX:g}] (default {horizon:g})",
+    )
     add_payload_argument(parser)
+
+
+def tuning_arguments(args, tuning: bool = True) -> tuple[list[int], list[int], float]:
+    """(seeds, held-out seeds, horizon) of `add_tuning_arguments`, checked: ValueError
+    naming the option. tuning: the run tunes on --seeds, so the held-out seeds must differ
+    from them (False: it only evaluates on the held-out seeds)."""
+    seeds = seeds_argument("--seeds", args.seeds)
+    heldout = seeds_argument("--heldout-seeds", args.heldout_seeds)
+    shared = sorted(set(seeds) & set(heldout))
+    if shared and tuning:
+        raise ValueError(f"--heldout-seeds must not repeat a tuning seed, got {shared} in both")
+    return seeds, heldout, horizon_argument("--horizon", args.horizon)
+
+
+def iterations_arguments(args) -> tuple[int, float]:
+    """(--iterations, --learning-rate), checked."""
+    iterations = integer("--iterations", args.iterations, low=1, high=ITERATIONS_MAX)
+    rate = number(
+        "--learning-rate", args.learning_rate, low=0.0, low_open=True, high=LEARNING_RATE_MAX
+    )
+    return iterations, rate
 
 
 def add_payload_argument(parser) -> None:
@@ -223,12 +292,12 @@ def add_payload_argument(parser) -> None:
         type=float,
         default=PAYLOAD_MASS,
         metavar="KG",
-        help="dry mass of the steel payload of the loaded case [kg] (default 100000)",
+        help="dry mass of the steel payload of the loaded case [kg], in "
+        f"[0, {PAYLOAD_MASS_MAX:g}] (default 100000)",
     )
 
 
 def payload_argument(args) -> PayloadParams:
     """The `PayloadParams` of --payload-mass; ValueError naming the option if out of range."""
-    if not 0 <= args.payload_mass < np.inf:
-        raise ValueError(f"--payload-mass must be >= 0 kg and finite, got {args.payload_mass}")
-    return reference_payload(args.payload_mass)
+    mass = number("--payload-mass", args.payload_mass, low=0.0, high=PAYLOAD_MASS_MAX, unit="kg")
+    return reference_payload(mass)

@@ -54,12 +54,21 @@ from vesselsim.reference import (
     reference_model,
     reference_wire,
 )
-from vesselsim.simulate import canonical, solve_closed_loop
+from vesselsim.simulate import SimulationError, canonical, solve_closed_loop
 from vesselsim.system import ClosedLoopState, DPController, VesselModel, initial_closed_loop_state
+from vesselsim.user_input import ArgumentParser, input_file, number, output_file, run_command
 from vesselsim.wire import PayloadParams
 
 from .design import logit
-from .scenarios import add_tuning_arguments, payload_argument
+from .scenarios import (
+    ITERATIONS_MAX,
+    LEARNING_RATE_MAX,
+    add_tuning_arguments,
+    iterations_arguments,
+    payload_argument,
+    step_count_argument,
+    tuning_arguments,
+)
 from .tune_dp import TuningResult, descend, score_designs
 
 MOVE_DEG = (20.0, -5.0, 5.0)  # set-point change of slew, luff, jib [deg]
@@ -68,6 +77,9 @@ MOVE_DEG = (20.0, -5.0, 5.0)  # set-point change of slew, luff, jib [deg]
 # diverged; adaptive steps at rtol 1e-4 averaged 0.03 s.
 DEFAULT_DT = 0.02
 DEFAULT_HORIZON = 40.0  # s: the move takes ~12 s, then the crane holds in the waves
+DT_MAX = 0.5  # s: the largest --dt, the cost's save step (SAVE_DT)
+SAVE_DT = 0.5  # s: the cost's sampling step (`make_crane_batch`)
+MAX_FIXED_STEPS = 100_000  # the solve's step bound (`member_cost`)
 
 
 @dataclass(frozen=True)
@@ -100,7 +112,7 @@ class CraneBatch(eqx.Module):
 def make_crane_batch(
     seeds=(0,),
     horizon: float = DEFAULT_HORIZON,
-    dt: float = 0.5,
+    dt: float = SAVE_DT,
     payload: PayloadParams | None = None,
 ) -> CraneBatch:
     """The loaded crane move in the reference sea for each seed, `payload` on the wire
@@ -174,7 +186,7 @@ def member_cost(design, member, ts, dp, weights: CraneWeights, dt):
     state0 = eqx.tree_at(lambda s: s.crane.integral, state0, integral)
     solver = diffrax.KenCarp4(root_finder=optx.Newton(rtol=1e-6, atol=1e-6))
     run = solve_closed_loop(
-        model, env, dp, state0, ts, crane, None, solver=solver, dt=dt, max_steps=100_000
+        model, env, dp, state0, ts, crane, None, solver=solver, dt=dt, max_steps=MAX_FIXED_STEPS
     )
     terms = member_terms(run, crane, inertia, ts)
     cost = (
@@ -243,66 +255,78 @@ def evaluate(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m tuning.tune_crane",
         description="Tune the crane drive and reference-model gains on the loaded case, "
         "by gradient descent through the closed-loop simulation.",
     )
     add_tuning_arguments(parser, horizon=DEFAULT_HORIZON)
-    parser.add_argument("--iterations", type=int, default=10)
-    parser.add_argument("--learning-rate", type=float, default=0.1)
-    parser.add_argument("--dt", type=float, default=DEFAULT_DT, help="fixed solver step [s]")
-    parser.add_argument("--out", default="results/tuning/crane_gains.json", help="gains file")
+    parser.add_argument(
+        "--iterations", type=int, default=10, help=f"descent steps, in [1, {ITERATIONS_MAX}]"
+    )
+    parser.add_argument(
+        "--learning-rate",
+        type=float,
+        default=0.1,
+        help=f"Adam step in θ (the relative change of a gain), in (0, {LEARNING_RATE_MAX:g}]",
+    )
+    parser.add_argument(
+        "--dt",
+        type=float,
+        default=DEFAULT_DT,
+        help=f"fixed solver step [s], in (0, {DT_MAX:g}], at most {MAX_FIXED_STEPS} steps over "
+        f"--horizon (default {DEFAULT_DT:g})",
+    )
+    parser.add_argument(
+        "--out",
+        default="results/tuning/crane_gains.json",
+        metavar="FILE.json",
+        help="gains file to write (checked before the tuning starts)",
+    )
     parser.add_argument("--initial", default=None, metavar="FILE", help="start from these gains")
     return parser
 
 
 def main(argv=None) -> int:
+    """The command line; every argument is checked before a model is built (ValueError
+    naming the option), a failed solve is a `SimulationError`."""
     args = build_parser().parse_args(argv)
-    if set(args.seeds) & set(args.heldout_seeds):
-        print("tune_crane: error: --heldout-seeds must not repeat a tuning seed", file=sys.stderr)
-        return 2
-    if args.iterations < 1 or not args.learning_rate > 0 or not args.horizon > 0 or not args.dt > 0:
-        print(
-            "tune_crane: error: --iterations >= 1 and --learning-rate, --horizon, --dt > 0 "
-            "are required",
-            file=sys.stderr,
-        )
-        return 2
-    try:
-        payload = payload_argument(args)
-    except ValueError as err:
-        print(f"tune_crane: error: {err}", file=sys.stderr)
-        return 2
-    try:
-        initial = load_crane_gains(args.initial) if args.initial else None
-    except ValueError as err:
-        print(f"tune_crane: error: --initial: {err}", file=sys.stderr)
-        return 2
+    seeds, heldout, horizon = tuning_arguments(args)
+    payload = payload_argument(args)
+    iterations, learning_rate = iterations_arguments(args)
+    dt = number("--dt", args.dt, low=0.0, low_open=True, high=DT_MAX, unit="s")
+    step_count_argument(horizon, dt, MAX_FIXED_STEPS)
+    out = output_file("--out", args.out, ".json")
+    initial = None
+    if args.initial:
+        try:
+            initial = load_crane_gains(input_file("--initial", args.initial))
+        except ValueError as err:
+            message = str(err)
+            raise ValueError(
+                message if message.startswith("--initial") else f"--initial: {err}"
+            ) from None
     result = tune(
-        args.seeds,
-        args.horizon,
-        args.iterations,
-        args.learning_rate,
+        seeds,
+        horizon,
+        iterations,
+        learning_rate,
         initial=initial,
-        dt=args.dt,
+        dt=dt,
         payload=payload,
     )
     if not result.history:
-        print(
-            "tune_crane: error: no step had a finite cost and a closed loop that solved; "
-            "try a smaller --dt or other --initial gains",
-            file=sys.stderr,
+        raise SimulationError(
+            "no step had a finite cost and a closed loop that solved; "
+            "try a smaller --dt or other --initial gains"
         )
-        return 1
     designs = {"default": default_crane_design(), "tuned": result.design}
     try:
-        scores = evaluate(designs, args.heldout_seeds, args.horizon, args.dt, payload=payload)
+        scores = evaluate(designs, heldout, horizon, dt, payload=payload)
     except RuntimeError as err:
-        print(f"tune_crane: error: on the held-out seeds: {err}", file=sys.stderr)
-        return 1
+        raise SimulationError(f"on the held-out seeds: {err}") from None
     d, t = scores["default"], scores["tuned"]
-    print(f"held-out seeds {args.heldout_seeds}, loaded crane move {MOVE_DEG} deg:")
+    print(f"held-out seeds {heldout}, loaded crane move {MOVE_DEG} deg:")
     print(f"  {'gains':8s} {'cost':>9s} {'set-point':>10s} {'tracking':>9s} {'torque rate':>11s}")
     for name, sc in scores.items():
         tm = sc["terms"]
@@ -311,10 +335,10 @@ def main(argv=None) -> int:
             f"{tm['torque_rate']:11.4g}"
         )
     print(f"  tuned cost {t['cost'] / d['cost'] - 1.0:+.1%} against the defaults")
-    info = {"tuning_seeds": args.seeds, "heldout": scores, "history": result.history}
-    print(f"  wrote {save_crane_gains(result.design, args.out, info)}")
+    info = {"tuning_seeds": seeds, "heldout": scores, "history": result.history}
+    print(f"  wrote {save_crane_gains(result.design, out, info)}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command("tune_crane", main, interrupt=True))

@@ -25,16 +25,33 @@ import optax
 
 from vesselsim.control.design import Design, default_design, load_gains, save_gains
 from vesselsim.reference import reference_wire
+from vesselsim.simulate import SimulationError
+from vesselsim.user_input import ArgumentParser, input_file, number, output_file, run_command
 from vesselsim.wire import PayloadParams
 
 from .cost import DEFAULT_DT, CostWeights, batch_cost
 from .design import from_params, to_params
-from .scenarios import CASES, MODES, add_tuning_arguments, make_batch, payload_argument
+from .scenarios import (
+    CASES,
+    ITERATIONS_MAX,
+    LEARNING_RATE_MAX,
+    MODES,
+    add_tuning_arguments,
+    iterations_arguments,
+    make_batch,
+    payload_argument,
+    step_count_argument,
+    tuning_arguments,
+)
 
 DEFAULT_WEIGHTS = CostWeights()
 # s: fixed step with the load at the tip (dt = 0.05 s diverged there, 0.02 s did not).
 LOADED_DT = 0.02
 TP = 8.0  # s: the design peak period of the observer's wave filter (MODEL.md §13)
+DT_MAX = 1.0  # s: the largest --dt, the cost's save step
+# The most fixed steps over the horizon: reverse mode keeps a checkpoint per step
+# (`tuning.cost.batch_cost`), so memory grows with horizon / dt (3000 s at 0.02 s is 150000).
+MAX_FIXED_STEPS = 200_000
 
 
 @dataclass
@@ -180,15 +197,27 @@ def score_designs(designs: dict, cost_of, labels) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m tuning.tune_dp",
         description="Tune the DP PID and observer gains through the closed-loop simulation.",
     )
     parser.add_argument("--mode", default="unloaded", choices=list(MODES))
     add_tuning_arguments(parser, horizon=300.0)
-    parser.add_argument("--iterations", type=int, default=20)
-    parser.add_argument("--learning-rate", type=float, default=0.05)
-    parser.add_argument("--out", default="results/tuning/dp_gains.json", help="gains file")
+    parser.add_argument(
+        "--iterations", type=int, default=20, help=f"descent steps, in [1, {ITERATIONS_MAX}]"
+    )
+    parser.add_argument(
+        "--learning-rate",
+        type=float,
+        default=0.05,
+        help=f"Adam step in θ (the relative change of a gain), in (0, {LEARNING_RATE_MAX:g}]",
+    )
+    parser.add_argument(
+        "--out",
+        default="results/tuning/dp_gains.json",
+        metavar="FILE.json",
+        help="gains file to write (checked before the tuning starts)",
+    )
     parser.add_argument(
         "--initial",
         default=None,
@@ -199,8 +228,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--dt",
         type=float,
         default=None,
-        help=f"fixed solver step [s] (default {DEFAULT_DT:g}; robust {LOADED_DT:g}: the load "
-        "at the crane tip makes the crane modes faster)",
+        help=f"fixed solver step [s], in (0, {DT_MAX:g}], at most {MAX_FIXED_STEPS} steps over "
+        f"--horizon (default {DEFAULT_DT:g}; robust {LOADED_DT:g}: the load at the crane tip "
+        "makes the crane modes faster)",
     )
     parser.add_argument(
         "--evaluate",
@@ -220,12 +250,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def compare(files, cases, seeds, horizon) -> dict:
-    """Held-out cost of the defaults and of each gains file; prints a table."""
-    designs = {"default": default_design()}
-    designs.update({str(f): load_gains(f, TP) for f in files})
-    dt = LOADED_DT if "loaded" in cases else DEFAULT_DT
-    scores = evaluate(designs, cases, seeds, horizon, dt=dt)
+def compare(files, cases, seeds, horizon, designs=None, payload=None, dt=None) -> dict:
+    """Held-out cost of the defaults and of each gains file; prints a table. designs:
+    the files' designs, if already read; dt: the fixed step [s] (default: `LOADED_DT` if
+    the cases hold the loaded one, else `DEFAULT_DT`)."""
+    if designs is None:
+        designs = {str(f): load_gains(f, TP) for f in files}
+    designs = {"default": default_design(), **designs}
+    if dt is None:
+        dt = LOADED_DT if "loaded" in cases else DEFAULT_DT
+    scores = evaluate(designs, cases, seeds, horizon, dt=dt, payload=payload)
     base = scores["default"]
     print(f"held-out seeds {list(seeds)}, cases {list(cases)}, {horizon:g} s:")
     print(
@@ -241,82 +275,83 @@ def compare(files, cases, seeds, horizon) -> dict:
     return scores
 
 
+def _gains(option: str, path) -> Design:
+    """The design of the gains file of `option`; ValueError naming the option."""
+    try:
+        return load_gains(input_file(option, path), TP)
+    except ValueError as err:
+        message = str(err)
+        raise ValueError(message if message.startswith(option) else f"{option}: {err}") from None
+
+
 def main(argv=None) -> int:
+    """The command line; every argument is checked before a model is built (ValueError
+    naming the option), a failed solve is a `SimulationError`."""
     args = build_parser().parse_args(argv)
+    seeds, heldout, horizon = tuning_arguments(args, tuning=not args.evaluate)
+    payload = payload_argument(args)
+    if args.dt is None:
+        dt = LOADED_DT if "loaded" in MODES[args.mode] else DEFAULT_DT
+    else:
+        dt = number("--dt", args.dt, low=0.0, low_open=True, high=DT_MAX, unit="s")
     if args.evaluate:
-        try:
-            compare(args.evaluate, args.cases or MODES[args.mode], args.heldout_seeds, args.horizon)
-        except ValueError as err:
-            print(f"tune_dp: error: {err}", file=sys.stderr)
-            return 2
+        cases = args.cases or MODES[args.mode]
+        if args.dt is None:
+            dt = LOADED_DT if "loaded" in cases else DEFAULT_DT
+        step_count_argument(horizon, dt, MAX_FIXED_STEPS)
+        designs = {str(f): _gains("--evaluate", f) for f in args.evaluate}
+        compare(args.evaluate, cases, heldout, horizon, designs, payload, dt)
         return 0
-    if set(args.seeds) & set(args.heldout_seeds):
-        print("tune_dp: error: --heldout-seeds must not repeat a tuning seed", file=sys.stderr)
-        return 2
-    if args.iterations < 1 or not args.learning_rate > 0 or not args.horizon > 0:
-        print(
-            "tune_dp: error: --iterations >= 1, --learning-rate > 0 and --horizon > 0 are required",
-            file=sys.stderr,
-        )
-        return 2
-    try:
-        payload = payload_argument(args)
-    except ValueError as err:
-        print(f"tune_dp: error: {err}", file=sys.stderr)
-        return 2
-    dt = args.dt or (LOADED_DT if "loaded" in MODES[args.mode] else DEFAULT_DT)
-    try:
-        initial = load_gains(args.initial, TP) if args.initial else None
-    except ValueError as err:
-        print(f"tune_dp: error: --initial: {err}", file=sys.stderr)
-        return 2
+    if args.cases:
+        raise ValueError("--cases applies to --evaluate only; the tuning's cases are --mode's")
+    step_count_argument(horizon, dt, MAX_FIXED_STEPS)
+    iterations, learning_rate = iterations_arguments(args)
+    out = output_file("--out", args.out, ".json")
+    initial = _gains("--initial", args.initial) if args.initial else None
     result = tune(
         args.mode,
-        args.seeds,
-        args.horizon,
-        args.iterations,
-        args.learning_rate,
+        seeds,
+        horizon,
+        iterations,
+        learning_rate,
         initial=initial,
         dt=dt,
         payload=payload,
     )
     if not result.history:
-        print(
-            "tune_dp: error: no step had a finite cost and a closed loop that solved; "
-            "try a smaller --dt or other --initial gains",
-            file=sys.stderr,
+        raise SimulationError(
+            "no step had a finite cost and a closed loop that solved; "
+            "try a smaller --dt or other --initial gains"
         )
-        return 1
     cases = MODES[args.mode]
     try:
         scores = evaluate(
             {"default": default_design(), "tuned": result.design},
             cases,
-            args.heldout_seeds,
-            args.horizon,
+            heldout,
+            horizon,
             dt=dt,
             payload=payload,
         )
     except RuntimeError as err:
-        print(f"tune_dp: error: on the held-out seeds: {err}", file=sys.stderr)
-        return 1
+        raise SimulationError(f"on the held-out seeds: {err}") from None
     d, t = scores["default"], scores["tuned"]
     change = t["cost"] / d["cost"] - 1.0
     energy = t["terms"]["energy"] / d["terms"]["energy"] - 1.0
-    print(f"held-out seeds {args.heldout_seeds}, cases {list(cases)}:")
+    print(f"held-out seeds {heldout}, cases {list(cases)}:")
     print(f"  cost   default {d['cost']:.4g}  tuned {t['cost']:.4g}  ({change:+.1%})")
     print(f"  energy (mean power) change {energy:+.1%}")
     info = {
         "mode": args.mode,
-        "tuning_seeds": args.seeds,
+        "tuning_seeds": seeds,
         "heldout": scores,
         "history": result.history,
         "rejected_steps": result.rejected,
     }
-    path = save_gains(result.design, args.out, TP, info)
+    path = save_gains(result.design, out, TP, info)
     print(f"  wrote {path}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command("tune_dp", main, interrupt=True))

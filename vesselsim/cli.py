@@ -12,15 +12,40 @@ import os
 import sys
 import time
 
+from . import user_input as ui
 
-class UserError(Exception):
-    """Bad input from the command line: printed as one line, exit code 2."""
+#: Longest simulated time a command takes [s] (a day of operation).
+MAX_DURATION = 86_400.0
 
 
-def _positive(name: str, value: float) -> float:
-    if not value > 0:
-        raise UserError(f"{name} must be > 0 s, got {value}")
-    return value
+def _check_run_arguments(args, *, sea: bool = True) -> None:
+    """Every number of a simulation command (--duration, --seed, the sea state), before
+    anything is built or compiled; ValueError naming the option."""
+    ui.number("--duration", args.duration, low=0.0, high=MAX_DURATION, low_open=True, unit="s")
+    if not sea:
+        return
+    ui.seed("--seed", args.seed)
+    ui.number("--hs", args.hs, low=0.0, high=30.0, unit="m")
+    ui.number("--tp", args.tp, low=0.0, high=100.0, low_open=True, unit="s")
+    ui.number("--waves-from", args.waves_from, low=-360.0, high=360.0, unit="deg")
+
+
+def _sea_warnings(args, prog: str = "vesselsim") -> list[str]:
+    """The sea state's range-of-validity issues: refused (ValueError) unless --force, in
+    which case they are printed as warnings and returned."""
+    from .hydro.sea import sea_validity
+    from .reference import SEA_GAMMA
+
+    issues = sea_validity(args.hs, args.tp, SEA_GAMMA)
+    if issues and not args.force:
+        raise ValueError(
+            f"Hs {args.hs:g} m, Tp {args.tp:g} s is outside the model's range: "
+            + "; ".join(issues)
+            + " (--force runs it anyway)"
+        )
+    for issue in issues:
+        print(f"{prog}: warning: {issue}", file=sys.stderr)
+    return issues
 
 
 def run_demo(duration: float, out=sys.stdout) -> dict:
@@ -73,20 +98,6 @@ def run_demo(duration: float, out=sys.stdout) -> dict:
     return figures
 
 
-def _writable_dir(path: str):
-    import pathlib
-
-    out = pathlib.Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise UserError(f"--out {path!r} cannot be written: {err.strerror}") from None
-    return out
-
-
 def _print_summary(summary: dict, out=sys.stdout) -> None:
     for key, value in summary.items():
         if isinstance(value, list):
@@ -103,7 +114,7 @@ def run_dp_command(kind: str, args) -> dict:
 
     from .studies import dp_runs, figures
 
-    out = _writable_dir(args.out)
+    out = ui.check_replaceable("--out", args.out)
     start = time.perf_counter()
     if kind == "station-keeping":
         run, summary = dp_runs.run_station_keeping(
@@ -117,14 +128,24 @@ def run_dp_command(kind: str, args) -> dict:
     summary["steps"] = int(run.num_steps)
     print(f"vesselsim {kind}: {args.duration:g} s, reference vessel + crane, reference sea")
     _print_summary(summary)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    for name, fig in [
-        ("fig15_position_heading_roll.png", figures.figure_positions({kind: run})),
-        ("fig16_velocities.png", figures.figure_velocities({kind: run})),
-        ("fig17_power_energy.png", figures.figure_power({kind: run})),
-    ]:
-        fig.savefig(out / name, dpi=110)
-    print(f"  wrote {out}/summary.json and 3 figures")
+    from .reference import SEA_GAMMA, reference_hull
+    from .studies import validity
+
+    summary["validity"] = validity.sea_entries(args.hs, args.tp, SEA_GAMMA) + validity.run_entries(
+        run, reference_hull()
+    )
+    for message in validity.failed(summary["validity"]):
+        print(f"vesselsim: warning: {message}", file=sys.stderr)
+    with ui.replaced_folder("--out", out) as tmp:
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        for name, fig in [
+            ("fig15_position_heading_roll.png", figures.figure_positions({kind: run})),
+            ("fig16_velocities.png", figures.figure_velocities({kind: run})),
+            ("fig17_power_energy.png", figures.figure_power({kind: run})),
+        ]:
+            fig.savefig(tmp / name, dpi=110)
+    names = ui.written_files(out)
+    print(f"  wrote {len(names)} files to {out}/: {', '.join(names)}")
     return summary
 
 
@@ -150,10 +171,10 @@ def enable_compilation_cache() -> str:
 def run_case_study_command(args) -> dict:
     """`case-study`: run, print the summary table, write results.nc, summary.json, figures
     and report.md to --out."""
-    from .studies import case_study
+    from .studies import case_study, validity
     from .studies import io as case_study_io
 
-    out = _writable_dir(args.out)
+    out = ui.check_replaceable("--out", args.out)
     cases = list(case_study.CASES) if args.case == "both" else [args.case]
     enable_compilation_cache()
     print(
@@ -167,9 +188,9 @@ def run_case_study_command(args) -> dict:
         from .reference import case_study_initial, case_study_schedule, default_dp_controller
 
         try:
-            design = load_gains(args.gains, args.tp)
+            design = load_gains(ui.input_file("--gains", args.gains), args.tp)
         except ValueError as err:
-            raise UserError(f"--gains: {err}") from None
+            raise ValueError(f"--gains: {err}") from None
         base = default_dp_controller(
             tp=args.tp, schedule=case_study_schedule(), start=case_study_initial()
         )
@@ -180,9 +201,9 @@ def run_case_study_command(args) -> dict:
         from .control.design import load_crane_gains
 
         try:
-            crane_design = load_crane_gains(args.crane_gains)
+            crane_design = load_crane_gains(ui.input_file("--crane-gains", args.crane_gains))
         except ValueError as err:
-            raise UserError(f"--crane-gains: {err}") from None
+            raise ValueError(f"--crane-gains: {err}") from None
         print(f"  crane drive and reference-model gains from {args.crane_gains}")
     from .reference import reference_payload
 
@@ -202,7 +223,7 @@ def run_case_study_command(args) -> dict:
     # Which gains the run used goes into results.nc and report.md with its other parameters.
     result.info["dp_gains"] = str(args.gains) if args.gains else "default"
     result.info["crane_gains"] = str(args.crane_gains) if args.crane_gains else "default"
-    paths = case_study_io.write_results(result, out)
+    case_study_io.write_results(result, out)
     print(case_study_io.format_summary_table(result.summary))
     info = result.info
     print(
@@ -216,14 +237,12 @@ def run_case_study_command(args) -> dict:
             f"compile ≈ {timing['compile_time_s']:.1f} s, "
             f"real-time factor {timing['real_time_factor']:.1f}"
         )
-    print(f"  wrote {len(paths)} files to {out}/ (results.nc, summary.json, report.md, figures)")
+    for case, values in result.summary.items():
+        for message in validity.failed(values.get("validity", [])):
+            print(f"vesselsim: warning: {case}: {message}", file=sys.stderr)
+    names = ui.written_files(out)
+    print(f"  wrote {len(names)} files to {out}/: {', '.join(names)}")
     return result.summary
-
-
-def _nonnegative(name: str, value: float) -> float:
-    if not value >= 0:
-        raise UserError(f"{name} must be >= 0 m, got {value}")
-    return value
 
 
 def _add_run_arguments(cmd, duration: float) -> None:
@@ -241,10 +260,16 @@ def _add_run_arguments(cmd, duration: float) -> None:
         help="direction the waves come from [deg, compass: 0 from the north, 90 from the "
         "east] (--heading is the same)",
     )
+    cmd.add_argument(
+        "--force",
+        action="store_true",
+        help="run a sea state outside the model's range of validity (Tp outside the "
+        "discretised band, energy outside it, breaking steepness) with a warning",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ui.ArgumentParser(
         prog="vesselsim", description="Differentiable simulator of an offshore crane vessel."
     )
     sub = parser.add_subparsers(dest="command", required=True)
@@ -297,33 +322,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse and run one command. Every check runs before anything is built or compiled;
+    failures raise (ValueError: bad input, `SimulationError`: a failed solve), mapped to
+    exit codes by `vesselsim.user_input.run_command`."""
     args = build_parser().parse_args(argv)
-    try:
-        if args.command == "case-study":
-            if args.case not in ("loaded", "unloaded", "both"):
-                raise UserError(f"--case must be loaded, unloaded or both, got {args.case!r}")
-            _positive("--duration", args.duration)
-            _nonnegative("--hs", args.hs)
-            _positive("--tp", args.tp)
-            if not 0 <= args.payload_mass < float("inf"):
-                raise UserError(f"--payload-mass must be >= 0 kg, got {args.payload_mass}")
-            if not 0 < args.wire_length < float("inf"):
-                raise UserError(f"--wire-length must be > 0 m, got {args.wire_length}")
-            run_case_study_command(args)
-        elif args.command == "demo":
-            run_demo(_positive("--duration", args.duration))
-        elif args.command in ("station-keeping", "manoeuvre"):
-            _positive("--duration", args.duration)
-            _nonnegative("--hs", args.hs)
-            _positive("--tp", args.tp)
-            run_dp_command(args.command, args)
-    except UserError as err:
-        print(f"vesselsim: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("vesselsim: interrupted", file=sys.stderr)
-        return 130
-    return 0
+    if args.command == "case-study":
+        if args.case not in ("loaded", "unloaded", "both"):
+            raise ValueError(f"--case must be loaded, unloaded or both, got {args.case!r}")
+        _check_run_arguments(args)
+        ui.number("--payload-mass", args.payload_mass, low=0.0, high=1e6, unit="kg")
+        ui.number("--wire-length", args.wire_length, low=0.0, high=500.0, low_open=True, unit="m")
+        for option, path in (("--gains", args.gains), ("--crane-gains", args.crane_gains)):
+            if path is not None:
+                ui.input_file(option, path)
+        ui.check_replaceable("--out", args.out)
+        _sea_warnings(args)
+        run_case_study_command(args)
+    elif args.command == "demo":
+        _check_run_arguments(args, sea=False)
+        run_demo(args.duration)
+    elif args.command in ("station-keeping", "manoeuvre"):
+        _check_run_arguments(args)
+        ui.check_replaceable("--out", args.out)
+        _sea_warnings(args)
+        run_dp_command(args.command, args)
+    return ui.EXIT_OK
 
 
 def console_main() -> int:
@@ -339,7 +362,7 @@ def console_main() -> int:
     """
     if "equinox" not in sys.modules:
         os.environ.setdefault("EQX_ON_ERROR", "nan")
-    return main()
+    return ui.run_command("vesselsim", main, interrupt=True)
 
 
 if __name__ == "__main__":

@@ -135,9 +135,11 @@ class Frame(NamedTuple):
 
 
 def check_coordinates(mb: Multibody, q, name: str = "q") -> Array:
-    """Return `q` as a float array of shape (n,), or raise ValueError."""
+    """Return `q` as a float array of shape (n,) with finite entries, or raise ValueError
+    (the finiteness check only on concrete values, not on tracers)."""
     q = jnp.asarray(q, dtype=float)
     check.check_shape(name, q, (mb.n,))
+    check.check_finite(name, q)
     return q
 
 

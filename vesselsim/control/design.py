@@ -83,24 +83,48 @@ class CraneDesign(eqx.Module):
     reference_omega: Float[Array, " k"]
 
 
-def _check_limits(design, fields: dict, limits: dict, size: int, per: str) -> None:
-    """ValueError naming the field, its meaning and its open range if a number is outside."""
+#: The largest design numbers a gains file may hold: far beyond any sensible design (the
+#: defaults are DP ω_n 0.06–0.08 rad/s, crane ω_n 3 rad/s), they refuse a number that is
+#: finite but absurd (ω_n = 1e300) before it reaches a solve. The stability limits of
+#: `check_design` have no upper bound; `save_*` and `load_*` apply both.
+DESIGN_MAX = {"omega_n": 2.0, "zeta": 20.0, "cutoff_ratio": 20.0, "k4_rate": 1e3}
+CRANE_DESIGN_MAX = {"omega_n": 50.0, "zeta": 20.0, "reference_omega": 50.0}
+#: Keys a gains file may hold besides its design fields.
+_HEADER_KEYS = ("format", "units", "info")
+
+
+def _check_limits(
+    design, fields: dict, limits: dict, size: int, per: str, caps: dict | None = None
+) -> None:
+    """ValueError naming the field, its meaning and its range if a number is outside.
+
+    limits: name -> (low, high), the open stability range (high may be an array, or inf);
+    caps: name -> the largest allowed value (closed), for the fields whose high is inf."""
+    caps = caps or {}
     for name, (low, high) in limits.items():
         value = np.asarray(getattr(design, name), dtype=float)
         if value.shape != (size,):
             raise ValueError(f"{name} must have shape ({size},), one per {per}, got {value.shape}")
-        high = np.broadcast_to(high, (size,))
-        if not (np.all(np.isfinite(value)) and np.all(value > low) and np.all(value < high)):
-            upper = np.array2string(high, precision=4)
+        high = np.broadcast_to(np.asarray(high, dtype=float), (size,))
+        cap = caps.get(name, np.inf)
+        inside = np.all(np.isfinite(value)) and np.all(value > low) and np.all(value < high)
+        if not (inside and np.all(value <= cap)):
+            if np.isfinite(cap) and np.all(np.isinf(high)):
+                span = f"({low:g}, {cap:g}]"
+            else:
+                span = f"({low:g}, {np.array2string(high, precision=4)})"
+                if np.isfinite(cap):
+                    span += f" and <= {cap:g}"
             raise ValueError(
-                f"{name} ({fields[name]}) must lie in ({low:g}, {upper}) per {per}, "
-                f"got {value.tolist()}"
+                f"{name} ({fields[name]}) must lie in {span} per {per}, got {value.tolist()}"
             )
 
 
 def _write(path, fmt: str, fields: dict, design, header: dict, info) -> pathlib.Path:
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """The gains file at `path`, written through a temporary file and one rename: a failed
+    or interrupted write leaves no partial file."""
+    from ..user_input import write_file_atomically
+
     doc = {
         "format": fmt,
         **header,
@@ -108,24 +132,54 @@ def _write(path, fmt: str, fields: dict, design, header: dict, info) -> pathlib.
         **{name: np.asarray(getattr(design, name)).tolist() for name in fields},
         "info": info or {},
     }
-    path.write_text(json.dumps(doc, indent=2) + "\n")
-    return path
+    return write_file_atomically(pathlib.Path(path), json.dumps(doc, indent=2) + "\n")
 
 
-def _read(path, what: str, fmt: str, fields: dict) -> dict:
-    """The JSON document of a gains file, its format and fields checked."""
-    path = pathlib.Path(path)
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _field_values(doc: dict, name: str, meaning: str, size: int, what: str, path) -> np.ndarray:
+    """The numbers of field `name`: a JSON list of `size` numbers, or one number for all."""
+    value = doc[name]
+    items = [value] if _is_number(value) else value
+    if not (isinstance(items, list) and all(_is_number(x) for x in items)):
+        raise ValueError(
+            f"{what} {str(path)!r}: {name} ({meaning}) must be a list of {size} numbers "
+            f"(or one number), got {json.dumps(value)[:80]}"
+        )
+    # An integer beyond a float's range (1e400 written out) stands for inf: out of range.
+    numbers = [(np.inf if x > 0 else -np.inf) if abs(x) > 1e308 else float(x) for x in items]
+    if _is_number(value):
+        return np.full((size,), numbers[0])
+    return np.asarray(numbers, dtype=float)
+
+
+def _read(path, what: str, fmt: str, fields: dict, header: tuple = ()) -> dict:
+    """The JSON document of a gains file, its format, keys and field types checked; each
+    field as a float array. header: the keys of this format beyond `_HEADER_KEYS`."""
+    from ..user_input import input_file
+
+    path = input_file(what, path)
     try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{what} {path} does not exist") from None
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} {str(path)!r} is not JSON (not UTF-8 text)") from None
     except json.JSONDecodeError as err:
-        raise ValueError(f"{what} {path} is not JSON: {err}") from None
+        raise ValueError(f"{what} {str(path)!r} is not JSON: {err}") from None
     if not isinstance(doc, dict) or doc.get("format") != fmt:
-        raise ValueError(f'{what} {path} must have "format": "{fmt}"')
+        raise ValueError(f'{what} {str(path)!r} must have "format": "{fmt}"')
+    known = [*_HEADER_KEYS[:1], *header, *_HEADER_KEYS[1:], *fields]
+    unknown = [key for key in doc if key not in known]
+    if unknown:
+        raise ValueError(
+            f"{what} {str(path)!r} has unknown key {unknown[0]!r}; the known keys are {known}"
+        )
     missing = [name for name in fields if name not in doc]
     if missing:
-        raise ValueError(f"{what} {path} lacks {missing}; expected every one of {list(fields)}")
+        raise ValueError(
+            f"{what} {str(path)!r} lacks {missing}; expected every one of {list(fields)}"
+        )
     return doc
 
 
@@ -148,8 +202,9 @@ def default_design() -> Design:
     )
 
 
-def check_design(design: Design, tp: float) -> None:
-    """ValueError naming the field if a design number is outside its allowed range."""
+def check_design(design: Design, tp: float, bounded: bool = False) -> None:
+    """ValueError naming the field if a design number is outside its allowed range: the
+    stability limits, and with `bounded` (a gains file's numbers) the `DESIGN_MAX` too."""
     if not tp > 0:
         raise ValueError(f"tp must be > 0 s, got {tp}")
     omega_c = np.asarray(design.cutoff_ratio) * 2.0 * np.pi / tp
@@ -161,7 +216,8 @@ def check_design(design: Design, tp: float) -> None:
         "k4_rate": (0.0, np.inf),
         "k3_ratio": (0.0, omega_c),
     }
-    _check_limits(design, DESIGN_FIELDS, limits, 3, "axis (N, E, ψ)")
+    caps = DESIGN_MAX if bounded else None
+    _check_limits(design, DESIGN_FIELDS, limits, 3, "axis (N, E, ψ)", caps)
 
 
 def apply_design(design: Design, base: DPController) -> DPController:
@@ -194,16 +250,25 @@ def apply_design(design: Design, base: DPController) -> DPController:
 
 
 def save_gains(design: Design, path, tp: float, info: dict | None = None) -> pathlib.Path:
-    """Write `design` as JSON (units in the file), the format `load_gains` reads."""
-    check_design(design, tp)
+    """Write `design` as JSON (units in the file), the format `load_gains` reads; the
+    numbers must be inside `load_gains`'s ranges (ValueError otherwise)."""
+    check_design(design, tp, bounded=True)
     return _write(path, GAINS_FORMAT, DESIGN_FIELDS, design, {"tp_s": float(tp)}, info)
 
 
 def load_gains(path, tp: float) -> Design:
-    """Read a gains file; ValueError saying what is missing or out of range."""
-    doc = _read(path, "gains file", GAINS_FORMAT, DESIGN_FIELDS)
-    design = Design(*(jnp.asarray(doc[name], dtype=float) for name in DESIGN_FIELDS))
-    check_design(design, tp)
+    """Read a gains file; ValueError saying what is missing, of the wrong type, unknown or
+    out of range (the stability limits and `DESIGN_MAX`)."""
+    what = "gains file"
+    doc = _read(path, what, GAINS_FORMAT, DESIGN_FIELDS, header=("tp_s",))
+    if "tp_s" in doc and not (_is_number(doc["tp_s"]) and 0 < doc["tp_s"] < np.inf):
+        raise ValueError(
+            f"{what} {str(path)!r}: tp_s (the design peak period [s]) must be a number > 0, "
+            f"got {json.dumps(doc['tp_s'])[:80]}"
+        )
+    values = [_field_values(doc, n, m, 3, what, path) for n, m in DESIGN_FIELDS.items()]
+    design = Design(*(jnp.asarray(v) for v in values))
+    check_design(design, tp, bounded=True)
     return design
 
 
@@ -224,8 +289,9 @@ def default_crane_design(k: int = 3) -> CraneDesign:
     )
 
 
-def check_crane_design(design: CraneDesign, k: int | None = None) -> None:
-    """ValueError naming the field if a design number is outside its allowed range."""
+def check_crane_design(design: CraneDesign, k: int | None = None, bounded: bool = False) -> None:
+    """ValueError naming the field if a design number is outside its allowed range: the
+    stability limits, and with `bounded` (a gains file's numbers) `CRANE_DESIGN_MAX` too."""
     k = np.asarray(design.omega_n).shape[0] if k is None else k
     limits = {
         "omega_n": (0.0, np.inf),
@@ -233,7 +299,8 @@ def check_crane_design(design: CraneDesign, k: int | None = None) -> None:
         "integral_ratio": (0.0, 2.0 * np.asarray(design.zeta, dtype=float)),
         "reference_omega": (0.0, np.inf),
     }
-    _check_limits(design, CRANE_DESIGN_FIELDS, limits, k, "joint")
+    caps = CRANE_DESIGN_MAX if bounded else None
+    _check_limits(design, CRANE_DESIGN_FIELDS, limits, k, "joint", caps)
 
 
 def apply_crane_design(
@@ -253,14 +320,18 @@ def apply_crane_design(
 
 
 def save_crane_gains(design: CraneDesign, path, info: dict | None = None) -> pathlib.Path:
-    """Write `design` as JSON (units in the file), the format `load_crane_gains` reads."""
-    check_crane_design(design)
+    """Write `design` as JSON (units in the file), the format `load_crane_gains` reads; the
+    numbers must be inside `load_crane_gains`'s ranges (ValueError otherwise)."""
+    check_crane_design(design, bounded=True)
     return _write(path, CRANE_GAINS_FORMAT, CRANE_DESIGN_FIELDS, design, {}, info)
 
 
 def load_crane_gains(path, k: int = 3) -> CraneDesign:
-    """Read a crane gains file; ValueError saying what is missing or out of range."""
-    doc = _read(path, "crane gains file", CRANE_GAINS_FORMAT, CRANE_DESIGN_FIELDS)
-    design = CraneDesign(*(jnp.asarray(doc[name], dtype=float) for name in CRANE_DESIGN_FIELDS))
-    check_crane_design(design, k)
+    """Read a crane gains file; ValueError saying what is missing, of the wrong type,
+    unknown or out of range (the stability limits and `CRANE_DESIGN_MAX`)."""
+    what = "crane gains file"
+    doc = _read(path, what, CRANE_GAINS_FORMAT, CRANE_DESIGN_FIELDS)
+    values = [_field_values(doc, n, m, k, what, path) for n, m in CRANE_DESIGN_FIELDS.items()]
+    design = CraneDesign(*(jnp.asarray(v) for v in values))
+    check_crane_design(design, k, bounded=True)
     return design

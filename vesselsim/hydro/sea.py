@@ -261,3 +261,77 @@ def wave_elevation(sea: SeaState, t: ArrayLike, x: ArrayLike, y: ArrayLike) -> F
         raise ValueError(f"x and y must have one shape, got {x.shape} and {y.shape}")
     chi = wave_phase(sea, t, x.reshape(-1), y.reshape(-1))
     return (jnp.sin(chi) @ sea.amplitude).reshape(x.shape)
+
+
+# --- Range of validity -------------------------------------------------------------------
+
+#: Largest share of the spectrum's energy m₀ that may lie outside the discretised band.
+BAND_ENERGY_LIMIT = 0.05
+
+
+def steepness_limit(tp: float) -> float:
+    """The steepest sea state that occurs, S_p = 2π Hs / (g Tp²) (DNV-RP-C205 §3.5.5.4):
+    1/15 for Tp <= 8 s, 1/25 for Tp >= 15 s, linear in Tp between; steeper seas break."""
+    return float(np.interp(tp, [8.0, 15.0], [1.0 / 15.0, 1.0 / 25.0]))
+
+
+def energy_outside_band(
+    tp: float, gamma: float, omega_min: float = OMEGA_MIN, omega_max: float = OMEGA_MAX
+) -> float:
+    """The share of a JONSWAP spectrum's energy m₀ = ∫₀^∞ S dω outside [omega_min,
+    omega_max] [rad/s] (independent of Hs): m₀ by the trapezoid rule on a grid fine around
+    the peak and geometric in the tail up to 400 ωp, the band's part on a grid of its own
+    (so that its edges are grid points)."""
+    wp = 2.0 * np.pi / float(tp)
+    omega = np.concatenate(
+        [np.linspace(1e-3 * wp, 4.0 * wp, 8000), np.geomspace(4.0 * wp, 400.0 * wp, 4000)[1:]]
+    )
+    total = np.trapezoid(np.asarray(jonswap_shape(omega, tp, gamma)), omega)
+    band = np.geomspace(omega_min, omega_max, 8000)
+    inside = np.trapezoid(np.asarray(jonswap_shape(band, tp, gamma)), band)
+    return float(max(1.0 - inside / total, 0.0))
+
+
+def sea_validity(
+    hs: float,
+    tp: float,
+    gamma: float,
+    *,
+    omega_min: float = OMEGA_MIN,
+    omega_max: float = OMEGA_MAX,
+    g: float = GRAVITY,
+) -> list[str]:
+    """Where a JONSWAP sea (hs [m], tp [s], gamma) leaves the range of this model's linear,
+    discretised waves; one sentence each, with its numbers (empty: inside).
+
+    * Tp outside the band: the peak period lies outside [2π/ω_max, 2π/ω_min].
+    * Energy outside the band: more than `BAND_ENERGY_LIMIT` of m₀ = ∫S dω lies outside
+      [omega_min, omega_max], so the discretised sea is weaker than asked (its Hs smaller).
+    * Too steep: S_p = 2π Hs/(g Tp²) above `steepness_limit` (breaking seas, where linear
+      theory does not hold).
+    """
+    check_jonswap_parameters(hs, tp, gamma)
+    hs, tp, gamma = float(hs), float(tp), float(gamma)
+    issues = []
+    t_short, t_long = 2.0 * np.pi / omega_max, 2.0 * np.pi / omega_min
+    if not t_short <= tp <= t_long:
+        issues.append(
+            f"Tp {tp:g} s lies outside the discretised band of {t_short:.3g}–{t_long:.3g} s"
+        )
+    if hs > 0.0:
+        outside = energy_outside_band(tp, gamma, omega_min, omega_max)
+        if outside > BAND_ENERGY_LIMIT:
+            hs_real = hs * np.sqrt(max(1.0 - outside, 0.0))
+            issues.append(
+                f"{outside:.0%} of the spectrum's energy lies outside the discretised band "
+                f"{omega_min:.3g}–{omega_max:.3g} rad/s: the simulated sea has Hs ≈ "
+                f"{hs_real:.3g} m, not {hs:g} m"
+            )
+        steep = 2.0 * np.pi * hs / (g * tp**2)
+        limit = steepness_limit(tp)
+        if steep > limit:
+            issues.append(
+                f"the sea is too steep for linear waves: S_p = 2π Hs/(g Tp²) = {steep:.3g} "
+                f"> {limit:.3g}, the breaking limit at Tp {tp:g} s (DNV-RP-C205)"
+            )
+    return issues

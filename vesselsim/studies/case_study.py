@@ -22,6 +22,7 @@ from ..control.crane import CraneController, default_crane_controller
 from ..programs import stored_program
 from ..reference import (
     SEA_FROM_DEG,
+    SEA_GAMMA,
     SEA_HS,
     SEA_TP,
     WIRE_LENGTH,
@@ -42,6 +43,7 @@ from ..simulate import (
 )
 from ..system import ClosedLoopRun, DPController, initial_closed_loop_state
 from ..wire import PayloadParams
+from . import validity
 
 CASES = ("loaded", "unloaded")
 #: Analysis window of the summary statistics [s] (MODEL.md §13, Fig. 19).
@@ -200,8 +202,10 @@ def run_case_study(
         backend=jax.default_backend(),
     )
     summary = {c: summarise(per_case[c], loaded=(c == "loaded"), dt=dt) for c in cases}
-    for c in cases:
+    sea = validity.sea_entries(hs, tp, SEA_GAMMA)
+    for c, model in zip(cases, models, strict=True):
         summary[c].update(timing[c], solver=info["solver"], steps=steps[c])
+        summary[c]["validity"] = sea + validity.run_entries(per_case[c], model.hydro.hull)
     return CaseStudyResult(per_case, summary, info, dp, crane)
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import rms, wrap
+from ..user_input import replaced_folder
 from . import figures
 from .case_study import ROLL_BAND
 
@@ -334,36 +335,28 @@ def _write_text_atomic(path: Path, text: str) -> Path:
 
 
 def write_results(result, out_dir) -> dict[str, Path]:
-    """Write `results.nc`, `summary.json`, the figures and `report.md` into `out_dir`.
+    """Write `results.nc`, `summary.json`, the figures and `report.md` as the contents of
+    `out_dir`.
 
-    The NetCDF file and the summary are written to temporary files first and moved into
-    place only after the figures and the report: a present `results.nc` marks a complete
-    directory, and an interruption (KeyboardInterrupt included) or error leaves neither a
-    partial `results.nc` nor the temporary files. Returns name -> path: "results",
-    "summary", "report" and the figure names of `studies.figures.FIGURES`.
+    Everything is written into a fresh temporary folder beside `out_dir`, which then
+    replaces `out_dir` as a whole (`vesselsim.user_input.replaced_folder`): the folder holds
+    exactly this run's files, never a mix with an earlier run's (a loaded case's figures
+    beside an unloaded rerun, say), and an interruption or error leaves `out_dir` as it was.
+    A folder holding files that no run wrote is refused (ValueError) before anything is
+    written. Returns name -> path: "results", "summary", "report" and the figure names of
+    `studies.figures.FIGURES`.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    staged = []
-    try:
-        nc_tmp = _temporary(out, "results.nc")
-        staged.append(nc_tmp)
-        to_dataset(result).to_netcdf(nc_tmp, engine="h5netcdf")
-        summary_tmp = _temporary(out, "summary.json")
-        staged.append(summary_tmp)
-        summary_tmp.write_text(
+    with replaced_folder("out_dir", out) as tmp:
+        to_dataset(result).to_netcdf(tmp / "results.nc", engine="h5netcdf")
+        (tmp / "summary.json").write_text(
             json.dumps(_jsonable(result.summary), indent=2) + "\n", encoding="utf-8"
         )
-        paths = dict(figures.write_figures(result, out))
-        paths["report"] = write_report(result, paths, out)
-        paths["summary"] = out / "summary.json"
-        os.replace(summary_tmp, paths["summary"])
-        paths["results"] = out / "results.nc"
-        os.replace(nc_tmp, paths["results"])
-    finally:
-        for tmp in staged:
-            tmp.unlink(missing_ok=True)
-    return paths
+        paths = dict(figures.write_figures(result, tmp))
+        paths["report"] = write_report(result, paths, tmp)
+        paths["summary"] = tmp / "summary.json"
+        paths["results"] = tmp / "results.nc"
+    return {name: out / Path(path).relative_to(tmp) for name, path in paths.items()}
 
 
 # --- Summary table and report -----------------------------------------------------------
@@ -387,7 +380,7 @@ def _metrics(summary: dict) -> list[str]:
     """Metric names in first-seen order over the cases."""
     names = []
     for values in summary.values():
-        names += [k for k in values if k not in names]
+        names += [k for k in values if k not in names and k != "validity"]
     return names
 
 
@@ -647,7 +640,13 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
         "",
     ]
     lines += [_markdown_table(*_rows(result.summary)), ""]
-    lines += ["## Figures", ""]
+    lines += ["## Range of validity", ""]
+    lines += [
+        f"- {case}, {e['check']}: {'ok' if e['ok'] else '**outside**'}: {e['message']}."
+        for case, values in result.summary.items()
+        for e in values.get("validity", [])
+    ]
+    lines += ["", "## Figures", ""]
     skipped = figures.skipped_figures(result)
     for name, (paper_fig, caption) in figures.FIGURES.items():
         if name in figure_paths:
