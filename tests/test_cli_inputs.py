@@ -315,3 +315,21 @@ def test_a_nan_pose_is_refused_by_the_mass_matrix():
         vs.mass_matrix(mb, jnp.full(mb.n, jnp.nan))
     with pytest.raises(ValueError, match="q must be finite"):
         vs.mass_matrix(mb, jnp.zeros(mb.n).at[7].set(jnp.inf))
+
+
+def test_a_short_station_keeping_run_reports_no_wave_band_ratio_rather_than_failing():
+    """20 s cannot resolve the 0.1–0.3 Hz band (the ratio's Welch segments need 80 s): the
+    summary says None per axis (null in JSON) instead of dividing by a zero band power. A
+    long run gets finite ratios, and a white-noise estimate equal to the measurement gives
+    exactly 1."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(0)
+
+    def run(duration):
+        t = np.arange(0.0, duration + 0.125, 0.25)
+        y = rng.normal(size=(t.size, 3))
+        return SimpleNamespace(t=t, signals=SimpleNamespace(measurement=y, eta_hat=y))
+
+    assert dp_runs.observer_wave_ratio(run(20.0), 0.25) == [None, None, None]
+    assert dp_runs.observer_wave_ratio(run(600.0), 0.25) == pytest.approx([1.0, 1.0, 1.0])

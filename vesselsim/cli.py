@@ -100,8 +100,10 @@ def run_demo(duration: float, out=sys.stdout) -> dict:
 
 def _print_summary(summary: dict, out=sys.stdout) -> None:
     for key, value in summary.items():
-        if isinstance(value, list):
-            value = ", ".join(f"{v:.4g}" for v in value)
+        if isinstance(value, list) and not any(isinstance(v, dict) for v in value):
+            value = ", ".join("n/a" if v is None else f"{v:.4g}" for v in value)
+        elif isinstance(value, list):
+            continue  # the validity entries: their failures are printed as warnings
         elif isinstance(value, float):
             value = f"{value:.4g}"
         print(f"  {key:<28}{value}", file=out)

@@ -21,12 +21,24 @@ from ..reference import (
 from ..simulate import simulate_dp
 
 
-def observer_wave_ratio(run, dt: float, band=(0.1, 0.3), after: float = 200.0) -> list[float]:
-    """Wave-band power of the estimate η̂ over that of the measurement y, for N, E, ψ."""
-    keep = settled(run.t, after)
+def observer_wave_ratio(run, dt: float, band=(0.1, 0.3), after: float = 200.0) -> list:
+    """Wave-band power of the estimate η̂ over that of the measurement y, for N, E, ψ.
+
+    None for every axis where the settled window (`settled`) is too short to resolve the
+    band: shorter than the four Welch segments of 2 / f_low each (80 s for 0.1 Hz), or with
+    no measured power in the band.
+    """
+    t = np.asarray(run.t)
+    keep = settled(t, after)
+    if t[keep][-1] - t[keep][0] < 4 * 2.0 / band[0]:
+        return [None, None, None]
     y = np.asarray(run.signals.measurement)[keep]
     eta = np.asarray(run.signals.eta_hat)[keep]
-    return [band_power(eta[:, i], dt, band) / band_power(y[:, i], dt, band) for i in range(3)]
+    ratios = []
+    for i in range(3):
+        measured = band_power(y[:, i], dt, band)
+        ratios.append(band_power(eta[:, i], dt, band) / measured if measured > 0 else None)
+    return ratios
 
 
 def run_station_keeping(
