@@ -23,7 +23,7 @@ from .control.thrust_control import default_thrust_gains
 from .hydro.hull import BoxHull
 from .hydro.model import Environment, Hydrodynamics
 from .hydro.sea import sea_state
-from .hydro.waves import box_bottom_grid
+from .hydro.waves import box_bottom_grid, wetted_box
 from .multibody import Link, Multibody, RigidBody
 from .system import DPController, VesselModel
 from .thrusters import ThrusterParams, duct_fluid_mass
@@ -113,6 +113,10 @@ DAMPING_RATIOS = (0.20, 0.05, 0.20)  # heave, roll, pitch, of critical
 DRAG_COEFFICIENT = 1.0  # hull, quadratic drag
 DRIFT_COEFFICIENTS = (0.3, 0.5)  # c_surge, c_sway
 PANELS = (100, 5)  # along x, along y: 1.07 m × 4.4 m
+WALL_PANELS = 4  # over the draught on each wall of the whole wetted box: 1.28 m
+#: The wetted surfaces of `reference_hydrodynamics`: MODEL.md §8's bottom, or the box's
+#: bottom, sides and ends (`vesselsim.hydro.waves.WettedBox`).
+WETTED = ("bottom", "hull")
 SEA_HS, SEA_TP, SEA_GAMMA, SEA_COMPONENTS = 1.5, 8.0, 3.0, 50
 SEA_FROM_DEG = 0.0  # waves from the north: they travel towards 180°
 CURRENT = (-0.2, 0.0, 0.0)  # m/s NED: 0.2 m/s flowing south
@@ -123,12 +127,18 @@ def reference_hull():
     return BoxHull(HULL_LENGTH, HULL_BEAM, HULL_DEPTH, DESIGN_DRAUGHT)
 
 
-def reference_hydrodynamics():
-    """Added mass, damping, drag, drift and the 100 × 5 bottom panels of MODEL.md §12.
+def reference_hydrodynamics(wetted: str = "bottom"):
+    """Added mass, damping, drag, drift and the wave panels of MODEL.md §12.
+
+    wetted: "bottom", the 100 × 5 bottom panels of MODEL.md §8 (the paper's model), or
+    "hull", the whole wetted box: the same bottom plus 100 × 4 panels on each side and
+    5 × 4 on each end, to the design waterline.
 
     Heave, roll and pitch damping are fractions of critical, 2ζ sqrt(K (M + A)), with the
     vessel-alone stiffnesses ρ g A_w, ρ g ∇ GM_T and ρ g ∇ GM_L.
     """
+    if wetted not in WETTED:
+        raise ValueError(f"wetted must be one of {list(WETTED)}, got {wetted!r}")
     hull = reference_hull()
     vessel = reference_vessel()
     m = VESSEL_MASS
@@ -143,7 +153,10 @@ def reference_hydrodynamics():
     critical = 2.0 * np.sqrt(stiffness * (rigid + added)[2:5])
     linear = (rigid + added) / DAMPING_TIME_CONSTANT
     linear[2:5] = np.array(DAMPING_RATIOS) * critical
-    panels = box_bottom_grid(HULL_LENGTH, HULL_BEAM, DESIGN_DRAUGHT, *PANELS)
+    if wetted == "bottom":
+        panels = box_bottom_grid(HULL_LENGTH, HULL_BEAM, DESIGN_DRAUGHT, *PANELS)
+    else:
+        panels = wetted_box(HULL_LENGTH, HULL_BEAM, DESIGN_DRAUGHT, *PANELS, WALL_PANELS)
     return Hydrodynamics(
         hull, panels, added, linear, DRAG_COEFFICIENT, DRIFT_COEFFICIENTS, RHO_WATER, GRAVITY
     )
@@ -283,9 +296,12 @@ def reference_wire(
 # --- The assembled reference model, environment and controllers ------------------------
 
 
-def reference_model(crane: bool = True, wire: bool | float | WireParams = False) -> VesselModel:
+def reference_model(
+    crane: bool = True, wire: bool | float | WireParams = False, wetted: str = "bottom"
+) -> VesselModel:
     """MODEL.md §12: the reference vessel, with its crane unless `crane=False` (k = 0),
-    the crane at its reference angles.
+    the crane at its reference angles; wave loads on the `wetted` surface ("bottom" or
+    "hull", see `reference_hydrodynamics`).
 
     wire: False for no wire; True (or an `attached` value in [0, 1]) adds the reference
     wire and 100 t payload (`reference_wire`); or a `WireParams` (another payload or
@@ -300,7 +316,7 @@ def reference_model(crane: bool = True, wire: bool | float | WireParams = False)
     else:
         wire_params = reference_wire(attached=1.0 if wire is True else wire)
     pose = reference_crane_angles() if crane else None
-    return VesselModel(mb, reference_hydrodynamics(), wire_params, CRANE_TIP, pose)
+    return VesselModel(mb, reference_hydrodynamics(wetted), wire_params, CRANE_TIP, pose)
 
 
 def reference_sea_state(key, hs=SEA_HS, tp=SEA_TP, waves_from_deg=SEA_FROM_DEG):

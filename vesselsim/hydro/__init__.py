@@ -6,12 +6,17 @@ from .model import Environment, Hydrodynamics, hydro_quasi_force, vessel_hydro_f
 from .sea import SeaState, calm_sea, sea_state, sea_state_from_components, wave_elevation
 from .spectrum import jonswap
 from .waves import (
+    WALLS,
     BottomGrid,
     PanelMesh,
+    WettedBox,
     box_bottom_grid,
+    box_wall_loads,
     wave_excitation,
+    wave_excitation_box,
     wave_excitation_grid,
     wave_excitation_mesh,
+    wetted_box,
 )
 
 __all__ = [
@@ -21,7 +26,10 @@ __all__ = [
     "Hydrodynamics",
     "PanelMesh",
     "SeaState",
+    "WALLS",
+    "WettedBox",
     "box_bottom_grid",
+    "box_wall_loads",
     "calm_sea",
     "drift_force",
     "hydro_quasi_force",
@@ -31,6 +39,8 @@ __all__ = [
     "vessel_hydro_force",
     "wave_elevation",
     "wave_excitation",
+    "wave_excitation_box",
     "wave_excitation_grid",
     "wave_excitation_mesh",
+    "wetted_box",
 ]

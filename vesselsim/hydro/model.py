@@ -23,7 +23,7 @@ from .drift import drift_force
 from .hull import BoxHull
 from .restoring import buoyancy_force
 from .sea import SeaState, calm_sea
-from .waves import BottomGrid, PanelMesh, wave_excitation
+from .waves import BottomGrid, PanelMesh, WettedBox, wave_excitation
 
 _HYDRO_CHECKS = {
     "added_mass": (check.shape(6), "nonnegative"),
@@ -45,7 +45,7 @@ class Hydrodynamics(eqx.Module):
     """
 
     hull: BoxHull
-    panels: BottomGrid | PanelMesh
+    panels: BottomGrid | WettedBox | PanelMesh
     added_mass: Float[Array, "6"] = eqx.field(converter=check.as_float)
     linear_damping: Float[Array, "6"] = eqx.field(converter=check.as_float)
     drag_coefficient: Float[Array, ""] = eqx.field(converter=check.as_float, default=1.0)

@@ -332,6 +332,54 @@ def _dirichlet(a, counts: tuple[int, ...]):
     return d, dd
 
 
+def _step_exponents(sea: SeaState, rotation, column: int, step) -> Array:
+    """Change of the exponent −k d + iχ per panel step of length `step` [m] along body axis
+    `column` (0 x, 1 y, 2 z): (N,) complex."""
+    axis = rotation[:, column]
+    cb, sb = jnp.cos(sea.direction), jnp.sin(sea.direction)
+    return -sea.wavenumber * step * jax.lax.complex(axis[2], axis[0] * cb + axis[1] * sb)
+
+
+def _centre_exponent(sea: SeaState, t, position, rotation, centre_b) -> Array:
+    """e^(−k d + iχ) at the body point `centre_b` (3,): (N,) complex."""
+    centre_n = position + rotation @ centre_b
+    cb, sb = jnp.cos(sea.direction), jnp.sin(sea.direction)
+    k = sea.wavenumber
+    chi = sea.omega * t + sea.phase - k * (centre_n[0] * cb + centre_n[1] * sb)
+    return jnp.exp(-k * centre_n[2]) * jax.lax.complex(jnp.cos(chi), jnp.sin(chi))
+
+
+def _plane_load(sums, plane, sea, rotation, added, rho, g, diffraction):
+    """Force and torque (3,), (3,) body frame, about the body origin, of one planar grid of
+    panels from its sums (3, N) complex: Σ e^(−k d + iχ), Σ m_u (…), Σ m_v (…).
+
+    plane = (centre, u, v, normal, du, dv, panel_area, weight): the grid's centre (3,),
+    its unit step directions u, v (3,) and outward unit normal (3,) in the body frame, its
+    steps du, dv [m], the area of one panel [m²] and the diffraction weight of one panel
+    (its share of the whole wetted area).
+    """
+    centre, u, v, normal, du, dv, panel_area, weight = plane
+    re, im = jnp.real(sums), jnp.imag(sums)
+    # Σ p A, Σ m_u p A, Σ m_v p A; the pressure force on a panel is −p A n.
+    p0, pu, pv = rho * g * panel_area * (im @ sea.amplitude)
+    force = -p0 * normal
+    torque = -(p0 * jnp.cross(centre, normal) + du * pu * jnp.cross(u, normal))
+    torque = torque - dv * pv * jnp.cross(v, normal)
+    if diffraction:
+        w = sea.omega**2 * sea.amplitude
+        c, s = re @ w, im @ w  # (3,) Σ a_h-like and Σ a_z-like sums
+        cb, sb = jnp.cos(sea.direction), jnp.sin(sea.direction)
+        accel_n = jnp.stack([c * cb, c * sb, s], axis=1)  # (3, 3) rows: inertial vectors
+        f0, fu, fv = (accel_n @ rotation) * (weight * added)[None, :]
+        force = force + f0
+        # Σ r_ij × F_ij = r_c × ΣF + Δu u × Σ m_u F + Δv v × Σ m_v F.
+        torque = torque + jnp.cross(centre, f0) + du * jnp.cross(u, fu) + dv * jnp.cross(v, fv)
+    return force, torque
+
+
+_EX, _EY, _EZ = np.eye(3)
+
+
 def wave_excitation_grid(
     grid: BottomGrid,
     sea: SeaState,
@@ -364,45 +412,170 @@ def wave_excitation_grid(
     rotation = jnp.asarray(rotation, dtype=float)
     dx, dy = grid.dx, grid.dy
     centre_b = jnp.stack([grid.centre_x, grid.centre_y, grid.keel_z])
-    centre_n = position + rotation @ centre_b
-    cb, sb = jnp.cos(sea.direction), jnp.sin(sea.direction)
-    k = sea.wavenumber
-
-    chi_c = sea.omega * t + sea.phase - k * (centre_n[0] * cb + centre_n[1] * sb)
-    base = jnp.exp(-k * centre_n[2]) * jax.lax.complex(jnp.cos(chi_c), jnp.sin(chi_c))
-    # Change of the exponent −k d + iχ per panel step along body x (column 0 of R) and y.
-    ex, ey = rotation[:, 0], rotation[:, 1]
-    a = -k * dx * jax.lax.complex(ex[2], ex[0] * cb + ex[1] * sb)
-    b = -k * dy * jax.lax.complex(ey[2], ey[0] * cb + ey[1] * sb)
-    (d_a, d_b), (dd_a, dd_b) = _dirichlet(jnp.stack([a, b]), (grid.n_x, grid.n_y))
+    base = _centre_exponent(sea, t, position, rotation, centre_b)
+    steps = jnp.stack(
+        [_step_exponents(sea, rotation, 0, dx), _step_exponents(sea, rotation, 1, dy)]
+    )
+    (d_a, d_b), (dd_a, dd_b) = _dirichlet(steps, (grid.n_x, grid.n_y))
     # Rows: Σ_ij e^(…), Σ_ij m_x e^(…), Σ_ij m_y e^(…), each (N,).
     sums = base[None, :] * jnp.stack([d_a * d_b, dd_a * d_b, d_a * dd_b])  # (3, N)
-    re, im = jnp.real(sums), jnp.imag(sums)
-
-    area = dx * dy
-    p0, px, py = rho * g * area * (im @ sea.amplitude)  # Σ p A, Σ m_x p A, Σ m_y p A
-    # Pressure forces −p A e_z: torque Σ r × F = (−Σ p A y, Σ p A x, 0).
-    force = jnp.stack([0.0 * p0, 0.0 * p0, -p0])
-    torque = jnp.stack([-(grid.centre_y * p0 + dy * py), grid.centre_x * p0 + dx * px, 0.0 * p0])
-    if diffraction:
-        w = sea.omega**2 * sea.amplitude
-        c, s = re @ w, im @ w  # (3,) Σ a_h-like and Σ a_z-like sums
-        accel_n = jnp.stack([c * cb, c * sb, s], axis=1)  # (3, 3) rows: inertial vectors
-        added = jnp.asarray(added_mass_diag, dtype=float)
-        f0, fx, fy = (accel_n @ rotation) * added[None, :] / grid.n_panels
-        force = force + f0
-        # Σ r_ij × F_ij = r_c × ΣF + Δx e_x × Σ m_x F + Δy e_y × Σ m_y F.
-        torque = (
-            torque
-            + jnp.cross(centre_b, f0)
-            + dx * jnp.stack([0.0 * fx[0], -fx[2], fx[1]])
-            + dy * jnp.stack([fy[2], 0.0 * fy[0], -fy[0]])
-        )
+    added = None if added_mass_diag is None else jnp.asarray(added_mass_diag, dtype=float)
+    plane = (centre_b, _EX, _EY, _EZ, dx, dy, dx * dy, 1.0 / grid.n_panels)
+    force, torque = _plane_load(sums, plane, sea, rotation, added, rho, g, diffraction)
     return jnp.concatenate([force, torque])
 
 
-def wave_excitation(
-    hull: PanelMesh | BottomGrid,
+# --- The whole wetted box ---------------------------------------------------------------
+
+_BOX_CHECKS = {**_GRID_CHECKS, "n_z": (_count,), "keel_z": (_scalar, "positive")}
+
+
+class WettedBox(eqx.Module):
+    """The wetted surface of a box hull up to its design waterline: the flat bottom, the
+    two side walls and the bow and stern walls, each cut into equal panels.
+
+    The bottom lies at body z = keel_z (the design draught T₀, > 0) and the walls span
+    body z from 0 (the design waterline, at the body origin) down to keel_z; the box spans
+    `length` along body x and `beam` along body y, centred at (centre_x, centre_y). Panels:
+    n_x × n_y on the bottom, n_x × n_z on each side, n_y × n_z on each end. Outward
+    normals: +z_b (bottom), ±y_b (starboard, port), ±x_b (bow, stern).
+
+    Attributes as `BottomGrid`, plus n_z: the panel count over the draught (static int).
+    """
+
+    length: Float[Array, ""]
+    beam: Float[Array, ""]
+    keel_z: Float[Array, ""]
+    centre_x: Float[Array, ""]
+    centre_y: Float[Array, ""]
+    n_x: int = eqx.field(static=True)
+    n_y: int = eqx.field(static=True)
+    n_z: int = eqx.field(static=True)
+
+    def __check_init__(self):
+        check.check_fields(self, _BOX_CHECKS)
+
+    @property
+    def n_panels(self) -> int:
+        return self.n_x * self.n_y + 2 * self.n_z * (self.n_x + self.n_y)
+
+    @property
+    def area(self) -> Float[Array, ""]:
+        """The wetted area L B + 2 (L + B) T₀ [m²]."""
+        return self.length * self.beam + 2.0 * (self.length + self.beam) * self.keel_z
+
+    def planes(self) -> list[tuple]:
+        """The five walls as (centre, u, v, normal, du, dv, panel_area, weight, (n_u, n_v),
+        (axis_u, axis_v)): `_plane_load`'s plane, the panel counts and the body axes
+        (0 x, 1 y, 2 z) of the step directions."""
+        dx, dy, dz = self.length / self.n_x, self.beam / self.n_y, self.keel_z / self.n_z
+        cx, cy, t0 = self.centre_x, self.centre_y, self.keel_z
+        half_l, half_b, mid = 0.5 * self.length, 0.5 * self.beam, 0.5 * self.keel_z
+        area = self.area
+        out = [
+            (jnp.stack([cx, cy, t0]), _EX, _EY, _EZ, dx, dy, dx * dy, (0, 1)),
+            (jnp.stack([cx, cy + half_b, mid]), _EX, _EZ, _EY, dx, dz, dx * dz, (0, 2)),
+            (jnp.stack([cx, cy - half_b, mid]), _EX, _EZ, -_EY, dx, dz, dx * dz, (0, 2)),
+            (jnp.stack([cx + half_l, cy, mid]), _EY, _EZ, _EX, dy, dz, dy * dz, (1, 2)),
+            (jnp.stack([cx - half_l, cy, mid]), _EY, _EZ, -_EX, dy, dz, dy * dz, (1, 2)),
+        ]
+        counts = {0: self.n_x, 1: self.n_y, 2: self.n_z}
+        return [
+            (c, u, v, n, du, dv, a, a / area, (counts[ax[0]], counts[ax[1]]), ax)
+            for c, u, v, n, du, dv, a, ax in out
+        ]
+
+    def to_mesh(self) -> PanelMesh:
+        """The same panels as a general `PanelMesh` (bottom, starboard, port, bow, stern)."""
+        centres, areas, normals = [], [], []
+        for c, u, v, n, du, dv, a, _, (n_u, n_v), _ in self.planes():
+            iu = jnp.arange(n_u, dtype=float) - 0.5 * (n_u - 1)
+            iv = jnp.arange(n_v, dtype=float) - 0.5 * (n_v - 1)
+            mu, mv = jnp.repeat(iu, n_v), jnp.tile(iv, n_u)
+            centres.append(
+                c[None, :] + (mu * du)[:, None] * u[None, :] + (mv * dv)[:, None] * v[None, :]
+            )
+            areas.append(jnp.full((n_u * n_v,), 1.0) * a)
+            normals.append(jnp.broadcast_to(jnp.asarray(n, dtype=float), (n_u * n_v, 3)))
+        return PanelMesh(jnp.concatenate(centres), jnp.concatenate(areas), jnp.concatenate(normals))
+
+
+def wetted_box(
+    length: ArrayLike,
+    beam: ArrayLike,
+    draught: ArrayLike,
+    n_x: int,
+    n_y: int,
+    n_z: int,
+    *,
+    centre_x: ArrayLike = 0.0,
+    centre_y: ArrayLike = 0.0,
+) -> WettedBox:
+    """The wetted box L × B to the draught T₀ (bottom at body z = T₀), with n_x × n_y
+    bottom panels and n_z panels over the draught on each wall.
+
+    Raises:
+        ValueError: length, beam or draught <= 0, or a count not an int >= 1.
+    """
+    return WettedBox(
+        length=jnp.asarray(length, dtype=float),
+        beam=jnp.asarray(beam, dtype=float),
+        keel_z=jnp.asarray(draught, dtype=float),
+        centre_x=jnp.asarray(centre_x, dtype=float),
+        centre_y=jnp.asarray(centre_y, dtype=float),
+        n_x=n_x,
+        n_y=n_y,
+        n_z=n_z,
+    )
+
+
+#: The walls of a `WettedBox`, in the order of `WettedBox.planes` and `box_wall_loads`.
+WALLS = ("bottom", "starboard", "port", "bow", "stern")
+
+
+def box_wall_loads(
+    box: WettedBox,
+    sea: SeaState,
+    t: ArrayLike,
+    position: Float[Array, " 3"],
+    rotation: Float[Array, "3 3"],
+    added_mass_diag: Float[Array, " 3"] | None = None,
+    rho: ArrayLike = RHO_WATER,
+    g: ArrayLike = GRAVITY,
+    *,
+    diffraction: bool = True,
+) -> Float[Array, "5 6"]:
+    """Wave excitation of each wall of the wetted box (rows in the order of `WALLS`), in
+    closed form, O(N): the bottom grid's geometric series (`wave_excitation_grid`) on each.
+
+    Every wall is a planar grid whose panel phases and depths are affine in its two panel
+    indices, so its sums are e^(−k d_c + iχ_c) D(a_u) D(a_v) (and D' for the moments), with
+    a_u, a_v the exponent's change per step along the wall's body axes. The walls share
+    their steps along x (bottom, sides), y (bottom, ends) and z (sides, ends): three
+    Dirichlet sums serve all five. The diffraction term weighs each panel by its share of
+    the whole wetted area. Each row is [force (3) N, torque about the body origin (3)
+    N·m], body frame. Other arguments as `wave_excitation_mesh`.
+    """
+    _check_pose(position, rotation, added_mass_diag, diffraction)
+    position = jnp.asarray(position, dtype=float)
+    rotation = jnp.asarray(rotation, dtype=float)
+    steps = (box.length / box.n_x, box.beam / box.n_y, box.keel_z / box.n_z)
+    rows = jnp.stack([_step_exponents(sea, rotation, i, steps[i]) for i in range(3)])
+    d, dd = _dirichlet(rows, (box.n_x, box.n_y, box.n_z))
+    added = None if added_mass_diag is None else jnp.asarray(added_mass_diag, dtype=float)
+    loads = []
+    for c, u, v, n, du, dv, a, w, _, (iu, iv) in box.planes():
+        base = _centre_exponent(sea, t, position, rotation, c)
+        sums = base[None, :] * jnp.stack([d[iu] * d[iv], dd[iu] * d[iv], d[iu] * dd[iv]])
+        plane = (c, u, v, n, du, dv, a, w)
+        loads.append(
+            jnp.concatenate(_plane_load(sums, plane, sea, rotation, added, rho, g, diffraction))
+        )
+    return jnp.stack(loads)
+
+
+def wave_excitation_box(
+    box: WettedBox,
     sea: SeaState,
     t: ArrayLike,
     position: Float[Array, " 3"],
@@ -413,15 +586,41 @@ def wave_excitation(
     *,
     diffraction: bool = True,
 ) -> Float[Array, " 6"]:
-    """Wave excitation on `hull`: closed form for a `BottomGrid`, panel sum for a mesh.
+    """Wave excitation on the whole wetted box: the sum of `box_wall_loads` (6,). Exactly
+    the panel sum of `wave_excitation_mesh` on `box.to_mesh()` (to rounding). Arguments
+    and return value as `wave_excitation_mesh`."""
+    walls = box_wall_loads(
+        box, sea, t, position, rotation, added_mass_diag, rho, g, diffraction=diffraction
+    )
+    return jnp.sum(walls, axis=0)
+
+
+def wave_excitation(
+    hull: PanelMesh | BottomGrid | WettedBox,
+    sea: SeaState,
+    t: ArrayLike,
+    position: Float[Array, " 3"],
+    rotation: Float[Array, "3 3"],
+    added_mass_diag: Float[Array, " 3"] | None = None,
+    rho: ArrayLike = RHO_WATER,
+    g: ArrayLike = GRAVITY,
+    *,
+    diffraction: bool = True,
+) -> Float[Array, " 6"]:
+    """Wave excitation on `hull`: closed form for a `BottomGrid` or a `WettedBox`, panel sum
+    for a mesh.
 
     The choice is made in Python at trace time. Arguments and return value as
     `wave_excitation_mesh`.
     """
     if isinstance(hull, BottomGrid):
         fn = wave_excitation_grid
+    elif isinstance(hull, WettedBox):
+        fn = wave_excitation_box
     elif isinstance(hull, PanelMesh):
         fn = wave_excitation_mesh
     else:
-        raise TypeError(f"hull must be a PanelMesh or a BottomGrid, got {type(hull).__name__}")
+        raise TypeError(
+            f"hull must be a PanelMesh, a BottomGrid or a WettedBox, got {type(hull).__name__}"
+        )
     return fn(hull, sea, t, position, rotation, added_mass_diag, rho, g, diffraction=diffraction)
