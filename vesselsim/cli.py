@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import pathlib
 import sys
 import time
 
@@ -116,7 +117,7 @@ def run_dp_command(kind: str, args) -> dict:
 
     from .studies import dp_runs, figures
 
-    out = ui.check_replaceable("--out", args.out)
+    out = pathlib.Path(args.out)  # checked by `main`; replaced as a set when written
     start = time.perf_counter()
     if kind == "station-keeping":
         run, summary = dp_runs.run_station_keeping(
@@ -156,9 +157,6 @@ def enable_compilation_cache() -> str:
 
     The directory is $VESSELSIM_CACHE_DIR, else ~/.cache/vesselsim/jax.
     """
-    import os
-    import pathlib
-
     import jax
 
     path = os.environ.get("VESSELSIM_CACHE_DIR") or str(
@@ -176,7 +174,7 @@ def run_case_study_command(args) -> dict:
     from .studies import case_study, validity
     from .studies import io as case_study_io
 
-    out = ui.check_replaceable("--out", args.out)
+    out = pathlib.Path(args.out)  # checked by `main`; replaced as a set when written
     cases = list(case_study.CASES) if args.case == "both" else [args.case]
     enable_compilation_cache()
     print(
@@ -190,7 +188,7 @@ def run_case_study_command(args) -> dict:
         from .reference import case_study_initial, case_study_schedule, default_dp_controller
 
         try:
-            design = load_gains(ui.input_file("--gains", args.gains), args.tp)
+            design = load_gains(args.gains, args.tp)
         except ValueError as err:
             raise ValueError(f"--gains: {err}") from None
         base = default_dp_controller(
@@ -203,7 +201,7 @@ def run_case_study_command(args) -> dict:
         from .control.design import load_crane_gains
 
         try:
-            crane_design = load_crane_gains(ui.input_file("--crane-gains", args.crane_gains))
+            crane_design = load_crane_gains(args.crane_gains)
         except ValueError as err:
             raise ValueError(f"--crane-gains: {err}") from None
         print(f"  crane drive and reference-model gains from {args.crane_gains}")

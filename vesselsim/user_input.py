@@ -169,14 +169,19 @@ _PARTIAL: set[pathlib.Path] = set()
 _PARTIAL_LOCK = threading.Lock()
 
 
+def _remove(path: pathlib.Path) -> None:
+    if path.is_dir():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+
 def _remove_partial() -> None:
+    """Remove every registered partial output (the interrupt watcher's last act)."""
     with _PARTIAL_LOCK:
-        for p in list(_PARTIAL):
-            if p.is_dir():
-                shutil.rmtree(p, ignore_errors=True)
-            else:
-                with contextlib.suppress(OSError):
-                    p.unlink()
+        for path in list(_PARTIAL):
+            _remove(path)
         _PARTIAL.clear()
 
 
@@ -189,7 +194,7 @@ def partial_output(path: pathlib.Path):
     try:
         yield path
     except BaseException:
-        _remove_partial()
+        _remove(path)
         raise
     finally:
         with _PARTIAL_LOCK:
