@@ -6,7 +6,12 @@ compile time, the best of three run times, and XLA's memory analysis of the comp
 program (the temporaries it allocates, the arguments and outputs). Each part runs in a
 fresh process (`--part`), so the peak resident memory of the process is its own.
 
-Run: python benchmarks/bench_gradient_cost.py [--horizon 300] [--seeds 0 1]
+--solve scan (default): the cost as the tuner runs it, `tuning.cost.batch_cost` (the
+fixed steps as a scan, `vesselsim.solve_closed_loop_fixed`). --solve diffeqsolve: the same
+cost through `diffrax.diffeqsolve` with `ConstantStepSize` and one checkpoint per step
+(`RecursiveCheckpointAdjoint`), the way it was computed before, for comparison.
+
+Run: python benchmarks/bench_gradient_cost.py [--horizon 300] [--seeds 0 1] [--solve scan]
 """
 
 import argparse
@@ -18,7 +23,42 @@ import sys
 import time
 
 
-def measure(part: str, horizon: float, seeds: list[int]) -> dict:
+def diffeqsolve_cost(design, batch, dt=0.05):
+    """`batch_cost` with its fixed steps through `diffeqsolve`, a checkpoint per step."""
+    import diffrax
+    import jax
+    import jax.numpy as jnp
+
+    from tuning.cost import CostWeights, _weighted, member_terms, steps_per_save
+    from vesselsim.control.design import apply_design
+    from vesselsim.simulate import solve_closed_loop
+
+    steps = steps_per_save(batch.span, batch.ts.shape[0], dt) * (batch.ts.shape[0] - 1) + 1
+    dt = (batch.span[1] - batch.span[0]) / (steps - 1)
+
+    def one(member):
+        model, env, state0, hold, noise = member
+        ctrl = apply_design(design, batch.base)
+        run = solve_closed_loop(
+            model,
+            env,
+            ctrl,
+            state0,
+            batch.ts,
+            hold,
+            noise,
+            solver=diffrax.Tsit5(),
+            dt=dt,
+            max_steps=steps,
+            adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=steps),
+        )
+        return _weighted(member_terms(run, batch.ts, ctrl.allocation.t_max), CostWeights())
+
+    members = (batch.models, batch.envs, batch.states, batch.holds, batch.noises)
+    return jnp.mean(jax.vmap(one)(members))
+
+
+def measure(part: str, horizon: float, seeds: list[int], solve: str) -> dict:
     import jax
 
     from tuning.cost import batch_cost
@@ -30,6 +70,8 @@ def measure(part: str, horizon: float, seeds: list[int]) -> dict:
     theta = to_params(default_design(), 8.0)
 
     def cost(th):
+        if solve == "diffeqsolve":
+            return diffeqsolve_cost(from_params(th, 8.0), batch)
         return batch_cost(from_params(th, 8.0), batch)[0]
 
     fn = jax.jit(cost if part == "forward" else jax.value_and_grad(cost))
@@ -51,6 +93,7 @@ def measure(part: str, horizon: float, seeds: list[int]) -> dict:
         "output_mb": mem.output_size_in_bytes / 1e6,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3,
         "simulated_s": horizon * len(seeds),
+        "cost": float(compiled(theta)[0] if part == "gradient" else compiled(theta)),
     }
 
 
@@ -59,20 +102,22 @@ def main() -> int:
     parser.add_argument("--horizon", type=float, default=300.0)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--part", choices=["forward", "gradient"], default=None)
+    parser.add_argument("--solve", choices=["scan", "diffeqsolve"], default="scan")
     args = parser.parse_args()
     if args.part:
-        print(json.dumps(measure(args.part, args.horizon, args.seeds)))
+        print(json.dumps(measure(args.part, args.horizon, args.seeds, args.solve)))
         return 0
     import jax
 
     print(
         f"{platform.machine()} {platform.processor() or ''}, JAX {jax.__version__}, "
         f"backend {jax.default_backend()}; batch: unloaded, seeds {args.seeds}, "
-        f"{args.horizon:g} s, Tsit5 fixed 0.05 s"
+        f"{args.horizon:g} s, Tsit5 fixed 0.05 s, solved by {args.solve}"
     )
     rows = []
     for part in ("forward", "gradient"):
         cmd = [sys.executable, __file__, "--part", part, "--horizon", str(args.horizon)]
+        cmd += ["--solve", args.solve]
         out = subprocess.run(
             cmd + ["--seeds", *map(str, args.seeds)], capture_output=True, text=True, check=True
         )
@@ -87,6 +132,7 @@ def main() -> int:
             f"{r['simulated_s'] / r['run_s']:6.1f} {r['temp_mb']:11.1f} {r['peak_rss_mb']:11.0f}"
         )
     f, g = rows
+    print(f"cost J: forward {f['cost']:.12g}, with the gradient {g['cost']:.12g}")
     print(
         f"gradient / forward: run time {g['run_s'] / f['run_s']:.2f}x, XLA temporaries "
         f"{g['temp_mb'] / max(f['temp_mb'], 1e-9):.1f}x"

@@ -22,9 +22,10 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from vesselsim.control.design import Design, apply_design
-from vesselsim.simulate import solve_closed_loop
+from vesselsim.simulate import solve_closed_loop, solve_closed_loop_fixed
 
 from .scenarios import Batch
 
@@ -68,35 +69,54 @@ def _weighted(terms, weights: CostWeights):
 
 
 def member_cost(design: Design, member, ts, base, weights, rtol, atol, dt, max_steps, adjoint=None):
-    """(J, terms, ok) of one batch member; ok is False if its solve failed. adjoint: how
-    diffrax differentiates the solve (default: `solve_closed_loop`'s)."""
+    """(J, terms, ok) of one batch member; ok is False if its solve failed.
+
+    dt: the largest fixed step [s] (`steps_per_save` steps between the saves of the uniform
+    grid `ts`, which must then be concrete or `steps` given through `batch_cost`), or None
+    for adaptive Tsit5 at rtol, atol within max_steps, differentiated by `adjoint`
+    (default: `solve_closed_loop`'s).
+    """
+    return _member_cost(
+        design, member, ts, base, weights, rtol, atol, dt, max_steps, adjoint, steps=None
+    )
+
+
+def _member_cost(design, member, ts, base, weights, rtol, atol, dt, max_steps, adjoint, steps):
     model, env, state0, hold, noise = member
     ctrl = apply_design(design, base)
-    run = solve_closed_loop(
-        model,
-        env,
-        ctrl,
-        state0,
-        ts,
-        hold,
-        noise,
-        solver=diffrax.Tsit5(),
-        rtol=rtol,
-        atol=atol,
-        dt=dt,
-        max_steps=max_steps,
-        adjoint=adjoint,
-    )
+    if dt is not None:
+        if steps is None:
+            span = np.asarray(ts)
+            steps = steps_per_save((float(span[0]), float(span[-1])), span.shape[0], dt)
+        run = solve_closed_loop_fixed(
+            model, env, ctrl, state0, ts, hold, noise, steps_per_save=steps, solver=diffrax.Tsit5()
+        )
+    else:
+        run = solve_closed_loop(
+            model,
+            env,
+            ctrl,
+            state0,
+            ts,
+            hold,
+            noise,
+            solver=diffrax.Tsit5(),
+            rtol=rtol,
+            atol=atol,
+            max_steps=max_steps,
+            adjoint=adjoint,
+        )
     terms = member_terms(run, ts, ctrl.allocation.t_max)
     ok = (run.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(run.state.q))
     return _weighted(terms, weights), terms, ok
 
 
-def fixed_step_count(span: tuple[float, float], dt: float) -> int:
-    """The number of steps diffrax takes with the constant step dt [s] over span (t0, t1)
-    [s] (the last one shortened to land on t1), plus one for rounding."""
-    t0, t1 = span
-    return int(math.ceil((t1 - t0) / dt - 1e-9)) + 1
+def steps_per_save(span: tuple[float, float], n_saves: int, dt: float) -> int:
+    """The fixed steps between consecutive saves of a uniform grid of `n_saves` times over
+    span (t0, t1) [s]: the fewest whose step, (t1 − t0) / (n_saves − 1) / steps, is at most
+    dt [s]."""
+    save_step = (span[1] - span[0]) / (n_saves - 1)
+    return max(1, math.ceil(save_step / dt - 1e-9))
 
 
 @eqx.filter_jit
@@ -112,33 +132,26 @@ def batch_cost(
     """Mean cost over the batch, with the per-member costs, terms and ok flags.
 
     Returns (J, aux) with aux = {"cost": (B,), "terms": {name: (B,)}, "ok": (B,) bool}.
-    dt: a fixed Tsit5 step [s]. A fixed step makes J a smooth function of the gains (an
-    adaptive one jumps with every change in the step sequence), so that it can be
-    differentiated and checked by finite differences. The default 0.05 s is the mean step
-    of adaptive Tsit5 at rtol 1e-6 on this loop (0.052 s); 0.1 s sits at the edge of
-    stability and 0.2 s diverges. None: adaptive steps at rtol, atol.
-    max_steps: the solver's step bound. Default: with a fixed step, its exact count, and
-    reverse mode keeps one checkpoint per step; adaptive, 200 000 steps.
+    dt: the largest fixed Tsit5 step [s]; the step used is the save step of `batch.ts`
+    divided by `steps_per_save` (0.05 s exactly for the default 1 s saves). A fixed step
+    makes J a smooth function of the gains (an adaptive one jumps with every change in
+    the step sequence), so that it can be differentiated and checked by finite
+    differences. The default 0.05 s is the mean step of adaptive Tsit5 at rtol 1e-6 on
+    this loop (0.052 s); 0.1 s sits at the edge of stability and 0.2 s diverges. None:
+    adaptive steps at rtol, atol, at most max_steps (default 200 000).
 
-    Why a checkpoint per step: diffrax's default keeps O(log max_steps) of them, and its
-    backward pass then re-runs each step about four times (binomial checkpointing); with
-    one each, a step is re-run once, inside its own reverse-mode pass. On the
-    `benchmarks/bench_gradient_cost.py` batch cut to 60 s, that took the gradient from
-    6.5 s to 4.6 s (one core). The memory is about 1 kB per
-    step and member (the state and the solver's last evaluation): XLA's memory analysis
-    gives 10 MB of temporaries for two members over 300 s at 0.05 s.
+    The fixed-step solve is `vesselsim.solve_closed_loop_fixed`: diffrax's Tsit5 steps in
+    a scan, whose reverse pass re-runs each step once (memory about 3.4 kB per step and
+    member). Through `diffeqsolve` with a checkpoint per step the same gradient cost half
+    as much again (`benchmarks/bench_gradient_cost.py`).
     """
     members = (batch.models, batch.envs, batch.states, batch.holds, batch.noises)
-    adjoint = None
-    if max_steps is None and dt is not None:
-        max_steps = fixed_step_count(batch.span, dt)
-        adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
-    elif max_steps is None:
-        max_steps = 200_000
+    steps = None if dt is None else steps_per_save(batch.span, batch.ts.shape[0], dt)
+    max_steps = 200_000 if max_steps is None else max_steps
 
     def one(member):
-        return member_cost(
-            design, member, batch.ts, batch.base, weights, rtol, atol, dt, max_steps, adjoint
+        return _member_cost(
+            design, member, batch.ts, batch.base, weights, rtol, atol, dt, max_steps, None, steps
         )
 
     cost, terms, ok = jax.vmap(one)(members)

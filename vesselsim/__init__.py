@@ -121,6 +121,7 @@ _EXPORTS = {
         "simulate_free_floating",
         "simulate_multibody",
         "solve_closed_loop",
+        "solve_closed_loop_fixed",
         "solve_multibody",
         "solver_name",
     ),

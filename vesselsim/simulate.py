@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
+from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float
 
 from . import _validation as check
@@ -364,6 +365,71 @@ def solve_closed_loop(
     )
     signals = jax.vmap(lambda t, s: closed_loop_rhs(t, s, loop)[1])(sol.ts, sol.ys)
     return ClosedLoopRun(sol.ts, sol.ys, signals, sol.stats["num_steps"], sol.result)
+
+
+@eqx.filter_jit
+def solve_closed_loop_fixed(
+    model: VesselModel,
+    env: Environment,
+    ctrl: DPController,
+    state0: ClosedLoopState,
+    ts: Float[Array, " T"],
+    crane: CraneController | JointHold | None = None,
+    noise: diffrax.LinearInterpolation | None = None,
+    *,
+    steps_per_save: int,
+    solver: diffrax.AbstractSolver | None = None,
+) -> ClosedLoopRun:
+    """The closed loop in fixed steps: `steps_per_save` (static) steps of the explicit
+    diffrax `solver` (default `diffrax.Tsit5`) between consecutive save times of the
+    uniform grid `ts` [s], so the step is (ts[1] − ts[0]) / steps_per_save. Pure, jittable,
+    differentiable.
+
+    The steps are diffrax's own (`solver.step`), driven by two nested `lax.scan`s instead
+    of `diffeqsolve`: with a constant step there is nothing for diffrax's loop to decide,
+    and in reverse mode its loop (a checkpointed while loop that carries the save buffer)
+    is what costs. Each step's reverse pass re-runs that step's stages (diffrax
+    checkpoints them); the scan keeps only what that needs, about 3.4 kB per step. The
+    states are those of `diffeqsolve` with `ConstantStepSize` to rounding
+    (tests/test_fixed_step.py); `benchmarks/bench_gradient_cost.py --solve diffeqsolve`
+    times the other way.
+
+    `run.result` is `successful` when every saved state is finite (a fixed step has no
+    other way to fail), else `nonfinite`; `run.num_steps` is the steps taken.
+    """
+    solver = diffrax.Tsit5() if solver is None else solver
+    if isinstance(solver, (WireIMEX, *IMEX_SOLVERS)):
+        raise ValueError(
+            f"solve_closed_loop_fixed takes an explicit diffrax solver, got {type(solver).__name__}"
+        )
+    loop = ClosedLoop(model, env, ctrl, crane, noise)
+    # The solver works on one flat vector: its stage sums, buffers and their transposes
+    # are then one operation each, not one per state leaf (12 % off forward and reverse).
+    flat0, unflatten = ravel_pytree(state0)
+
+    def flat_field(t, y, args):
+        return ravel_pytree(closed_loop_vector_field(t, unflatten(y), args))[0]
+
+    terms = diffrax.ODETerm(flat_field)
+    dt = (ts[1] - ts[0]) / steps_per_save
+    solver_state = solver.init(terms, ts[0], ts[0] + dt, flat0, loop)
+
+    def step(carry, t):
+        y, state = carry
+        y, _, _, state, _ = solver.step(terms, t, t + dt, y, loop, state, made_jump=False)
+        return (y, state), None
+
+    def save_interval(carry, t_save):
+        carry, _ = jax.lax.scan(step, carry, t_save + dt * jnp.arange(steps_per_save))
+        return carry, carry[0]
+
+    _, flat = jax.lax.scan(save_interval, (flat0, solver_state), ts[:-1])
+    ys = jax.vmap(unflatten)(jnp.concatenate([flat0[None], flat]))
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(ys)]))
+    result = diffrax.RESULTS.where(finite, diffrax.RESULTS.successful, diffrax.RESULTS.nonfinite)
+    signals = jax.vmap(lambda t, s: closed_loop_rhs(t, s, loop)[1])(ts, ys)
+    num_steps = jnp.asarray((ts.shape[0] - 1) * steps_per_save)
+    return ClosedLoopRun(ts, ys, signals, num_steps, result)
 
 
 def check_times(ts) -> Array:

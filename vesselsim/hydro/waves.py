@@ -29,6 +29,7 @@ Two evaluations of the same discrete sum:
 
 from __future__ import annotations
 
+import functools as ft
 import math
 
 import equinox as eqx
@@ -261,9 +262,9 @@ _TAYLOR_ORDER = 5  # even powers a^0 … a^(2·order) in D
 
 
 def _centred_power_sums(n: int) -> np.ndarray:
-    """M_p = Σ_m m^p over m = −(n−1)/2 … (n−1)/2 for p = 0, 2, …, 2·_TAYLOR_ORDER."""
+    """M_p = Σ_m m^p over m = −(n−1)/2 … (n−1)/2 for p = 0, 2, …, 2·(_TAYLOR_ORDER + 1)."""
     m = np.arange(n, dtype=float) - 0.5 * (n - 1)
-    return np.array([np.sum(m ** (2 * q)) for q in range(_TAYLOR_ORDER + 1)])
+    return np.array([np.sum(m ** (2 * q)) for q in range(_TAYLOR_ORDER + 2)])
 
 
 def _csinh_ccosh(z):
@@ -284,20 +285,17 @@ def _csinh_ccosh(z):
     return jax.lax.complex(shx * cy, chx * sy), jax.lax.complex(chx * cy, shx * sy)
 
 
-def _dirichlet(a, counts: tuple[int, ...]):
-    """D(a) = Σ_m e^(m a) and D'(a) = Σ_m m e^(m a), m = −(n−1)/2 … (n−1)/2, complex a.
+def _horner(a_small, coefficients):
+    """Σ_j c_j a^(2j) for the (terms, rows) coefficients c, by Horner's rule in a²."""
+    a2 = a_small * a_small
+    total = jnp.zeros_like(a_small)
+    for c in coefficients[::-1]:
+        total = total * a2 + c[:, None]
+    return total
 
-    `a` has shape (len(counts), N): row r uses n = counts[r] terms (both grid axes in one
-    pass, which halves the compiled graph).
 
-    The centred geometric series in closed form, D = sinh(n a/2) / sinh(a/2), with the
-    removable singularity at r = e^a = 1 guarded. r = 1 happens at a = 0 (a grid axis
-    perpendicular to the waves, or very long waves) and also at a = 2πi·T (T integer: the
-    panel spacing is a whole number of wavelengths), so Im a is first reduced to [−π, π]:
-    D(a_r + 2πiT) = (−1)^(T (n−1)) D(a_r). Near a_r = 0 a Taylor series in a_r replaces the
-    closed form, selected with a double `where` so that gradients stay finite. n = 1 needs
-    no special case: D = 1 and D' = 0 in both branches.
-    """
+def _dirichlet_parts(a, counts: tuple[int, ...]):
+    """(D, D', D'') of `_dirichlet`, D'' = Σ_m m² e^(m a) = dD'/da."""
     n = np.array(counts, dtype=float)[:, None]
     turns = jax.lax.stop_gradient(jnp.round(jnp.imag(a) / (2.0 * jnp.pi)))
     a = a - 2j * jnp.pi * turns
@@ -314,22 +312,63 @@ def _dirichlet(a, counts: tuple[int, ...]):
     inv_sh = jnp.conj(sh) / (jnp.real(sh) ** 2 + jnp.imag(sh) ** 2)
     d_big = shn * inv_sh
     dd_big = (0.5 * n * chn - 0.5 * d_big * ch) * inv_sh
+    # Differentiating D' = (n/2 cosh(na/2) − D/2 cosh(a/2)) / sinh(a/2) once more:
+    # D'' = (n² − 1)/4 · D − D' coth(a/2).
+    ddd_big = 0.25 * (n**2 - 1.0) * d_big - dd_big * ch * inv_sh
 
     a_small = jnp.where(small, a, 0.0j)
-    sums = np.stack([_centred_power_sums(c) for c in counts], axis=1)  # (order + 1, rows)
-    a2 = a_small * a_small
-    # Horner in a²: D = Σ_q M_2q a^2q/(2q)!, D' = Σ_{q>=1} M_2q a^(2q−1)/(2q−1)!.
-    d_small = jnp.zeros_like(a_small)
-    dd_small = jnp.zeros_like(a_small)
-    for q in range(_TAYLOR_ORDER, -1, -1):
-        d_small = d_small * a2 + sums[q][:, None] / math.factorial(2 * q)
-    for q in range(_TAYLOR_ORDER, 0, -1):
-        dd_small = dd_small * a2 + sums[q][:, None] / math.factorial(2 * q - 1)
-    dd_small = dd_small * a_small
+    sums = np.stack([_centred_power_sums(c) for c in counts], axis=1)  # (order + 2, rows)
+    q = np.arange(_TAYLOR_ORDER + 2)
+    # D = Σ_q M_2q a^2q/(2q)!, D' = Σ_{q>=1} M_2q a^(2q−1)/(2q−1)!,
+    # D'' = Σ_{q>=1} M_2q a^(2q−2)/(2q−2)! (one term more, for the same truncation error).
+    fact = np.array([float(math.factorial(k)) for k in range(2 * _TAYLOR_ORDER + 3)])
+    d_small = _horner(a_small, sums[: _TAYLOR_ORDER + 1] / fact[2 * q[: _TAYLOR_ORDER + 1], None])
+    dd_small = a_small * _horner(
+        a_small, sums[1 : _TAYLOR_ORDER + 1] / fact[2 * q[1 : _TAYLOR_ORDER + 1] - 1, None]
+    )
+    ddd_small = _horner(a_small, sums[1:] / fact[2 * q[1:] - 2, None])
 
     d = jnp.where(small, d_small, d_big) * sign
     dd = jnp.where(small, dd_small, dd_big) * sign
-    return d, dd
+    ddd = jnp.where(small, ddd_small, ddd_big) * sign
+    return d, dd, ddd
+
+
+@ft.partial(jax.custom_jvp, nondiff_argnums=(1,))
+def _dirichlet_pair(a, counts: tuple[int, ...]):
+    return _dirichlet_parts(a, counts)[:2]
+
+
+def _dirichlet(a, counts: tuple[int, ...]):
+    """D(a) = Σ_m e^(m a) and D'(a) = Σ_m m e^(m a), m = −(n−1)/2 … (n−1)/2, complex a.
+
+    `a` has shape (len(counts), N): row r uses n = counts[r] terms (both grid axes in one
+    pass, which halves the compiled graph).
+
+    The centred geometric series in closed form, D = sinh(n a/2) / sinh(a/2), with the
+    removable singularity at r = e^a = 1 guarded. r = 1 happens at a = 0 (a grid axis
+    perpendicular to the waves, or very long waves) and also at a = 2πi·T (T integer: the
+    panel spacing is a whole number of wavelengths), so Im a is first reduced to [−π, π]:
+    D(a_r + 2πiT) = (−1)^(T (n−1)) D(a_r). Near a_r = 0 a Taylor series in a_r replaces the
+    closed form, selected with a double `where` so that gradients stay finite. n = 1 needs
+    no special case: D = 1 and D' = 0 in both branches.
+
+    Derivatives: D and D' are holomorphic with dD/da = D' and dD'/da = D'' (`_dirichlet_jvp`), so
+    a tangent costs two complex products. Differentiating the closed form itself
+    (through expm1, sin, cos, the complex divisions and both branches of each `where`)
+    made the pose's reverse-mode pass through the wave load cost more than twice the load
+    itself in the tuning gradient.
+    """
+    return _dirichlet_pair(a, counts)
+
+
+def _dirichlet_jvp(counts, primals, tangents):
+    (a,), (da,) = primals, tangents
+    d, dd, ddd = _dirichlet_parts(a, counts)
+    return (d, dd), (dd * da, ddd * da)
+
+
+_dirichlet_pair.defjvp(_dirichlet_jvp)
 
 
 def _step_exponents(sea: SeaState, rotation, column: int, step) -> Array:
@@ -349,6 +388,21 @@ def _centre_exponent(sea: SeaState, t, position, rotation, centre_b) -> Array:
     return jnp.exp(-k * centre_n[2]) * jax.lax.complex(jnp.cos(chi), jnp.sin(chi))
 
 
+_EX, _EY, _EZ = np.eye(3)
+
+
+def _skew(r) -> Array:
+    """[r]×, the (3, 3) matrix of r × ·."""
+    zero = jnp.zeros_like(r[0])
+    return jnp.stack(
+        [
+            jnp.stack([zero, -r[2], r[1]]),
+            jnp.stack([r[2], zero, -r[0]]),
+            jnp.stack([-r[1], r[0], zero]),
+        ]
+    )
+
+
 def _plane_load(sums, plane, sea, rotation, added, rho, g, diffraction):
     """Force and torque (3,), (3,) body frame, about the body origin, of one planar grid of
     panels from its sums (3, N) complex: Σ e^(−k d + iχ), Σ m_u (…), Σ m_v (…).
@@ -357,27 +411,29 @@ def _plane_load(sums, plane, sea, rotation, added, rho, g, diffraction):
     its unit step directions u, v (3,) and outward unit normal (3,) in the body frame, its
     steps du, dv [m], the area of one panel [m²] and the diffraction weight of one panel
     (its share of the whole wetted area).
+
+    The three sums act at the levers r_c, Δu u and Δv v (Σ r_ij × F_ij = r_c × ΣF +
+    Δu u × Σ m_u F + Δv v × Σ m_v F), so both terms are written as (3, 3) products over
+    the rows, not as nine cross products: a third of the operations, forward and reverse.
     """
     centre, u, v, normal, du, dv, panel_area, weight = plane
     re, im = jnp.real(sums), jnp.imag(sums)
+    levers = jnp.stack([centre, du * u, dv * v])  # (3 rows, 3)
+    skews = jax.vmap(_skew)(levers)  # (rows, 3, 3)
     # Σ p A, Σ m_u p A, Σ m_v p A; the pressure force on a panel is −p A n.
-    p0, pu, pv = rho * g * panel_area * (im @ sea.amplitude)
-    force = -p0 * normal
-    torque = -(p0 * jnp.cross(centre, normal) + du * pu * jnp.cross(u, normal))
-    torque = torque - dv * pv * jnp.cross(v, normal)
+    pressure = rho * g * panel_area * (im @ sea.amplitude)  # (rows,)
+    force = -pressure[0] * normal
+    torque = -(skews @ normal).T @ pressure
     if diffraction:
         w = sea.omega**2 * sea.amplitude
-        c, s = re @ w, im @ w  # (3,) Σ a_h-like and Σ a_z-like sums
-        cb, sb = jnp.cos(sea.direction), jnp.sin(sea.direction)
-        accel_n = jnp.stack([c * cb, c * sb, s], axis=1)  # (3, 3) rows: inertial vectors
-        f0, fu, fv = (accel_n @ rotation) * (weight * added)[None, :]
-        force = force + f0
-        # Σ r_ij × F_ij = r_c × ΣF + Δu u × Σ m_u F + Δv v × Σ m_v F.
-        torque = torque + jnp.cross(centre, f0) + du * jnp.cross(u, fu) + dv * jnp.cross(v, fv)
+        horizontal, vertical = re @ w, im @ w  # (rows,) Σ a_h-like and Σ a_z-like sums
+        heading = jnp.stack([jnp.cos(sea.direction), jnp.sin(sea.direction), 0.0])
+        # Rows: the inertial particle-acceleration vector of each sum, [a_h cb, a_h sb, a_z].
+        accel_n = jnp.outer(horizontal, heading) + jnp.outer(vertical, _EZ)
+        inertial = (accel_n @ rotation) * (weight * added)[None, :]  # (rows, 3) body frame
+        force = force + inertial[0]
+        torque = torque + jnp.einsum("rij,rj->i", skews, inertial)
     return force, torque
-
-
-_EX, _EY, _EZ = np.eye(3)
 
 
 def wave_excitation_grid(
