@@ -146,6 +146,7 @@ _EXPORTS = {
     ),
     ".studies.case_study": ("CaseStudyResult", "run_case_study"),
     ".studies.io": ("format_summary_table", "write_results"),
+    ".studies.rao": ("ResponseAmplitudes", "plot_response_amplitudes", "response_amplitudes"),
     ".cli": ("enable_compilation_cache",),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
