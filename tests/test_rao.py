@@ -36,6 +36,30 @@ def test_bottom_only_sway_is_the_added_mass_share(bottom_only):
     assert rao.sway[0, 0] < 1e-3 and rao.roll[0, 0] < 1e-3  # head seas: no sway, no roll
 
 
+@pytest.fixture(scope="module")
+def whole_hull():
+    return response_amplitudes(reference_model(crane=False, wetted="hull"), [25.0, 30.0])
+
+
+def test_whole_hull_reaches_the_long_wave_limits(whole_hull):
+    """Issue 15's limits in 25 s and 30 s waves: heave (head and beam), sway (beam, per
+    particle displacement) and roll (beam, per wave slope) within 10 % of 1."""
+    rao = whole_hull
+    head, beam = 0, 1
+    np.testing.assert_allclose(rao.heave[:, head], 1.0, atol=0.1)
+    np.testing.assert_allclose(rao.heave[:, beam], 1.0, atol=0.1)
+    np.testing.assert_allclose(rao.sway[:, beam], 1.0, atol=0.1)
+    np.testing.assert_allclose(rao.roll[:, beam], 1.0, atol=0.1)
+    np.testing.assert_allclose(rao.pitch[:, head], 1.0, atol=0.1)
+
+
+def test_bottom_only_roll_overshoots_the_wave_slope():
+    """Without the side walls the Froude–Krylov roll moment about the waterline is about
+    1.5× that of the whole wetted surface (the walls' sway force acts at mid-draught)."""
+    rao = response_amplitudes(reference_model(crane=False, wetted="bottom"), [25.0], [90.0])
+    assert rao.roll[0, 0] > 1.3
+
+
 def test_fit_recovers_a_sinusoid_on_a_trend():
     t = np.linspace(0.0, 100.0, 401)
     omega = 2 * np.pi / 25.0

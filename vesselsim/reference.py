@@ -113,7 +113,12 @@ DAMPING_RATIOS = (0.20, 0.05, 0.20)  # heave, roll, pitch, of critical
 DRAG_COEFFICIENT = 1.0  # hull, quadratic drag
 DRIFT_COEFFICIENTS = (0.3, 0.5)  # c_surge, c_sway
 PANELS = (100, 5)  # along x, along y: 1.07 m × 4.4 m
-WALL_PANELS = 4  # over the draught on each wall of the whole wetted box: 1.28 m
+# The whole wetted box: along x, along y, over the draught: 1.07 m × 1 m × 0.64 m. The
+# closed form costs the same for any counts; a panel's pressure acts at its centre, so
+# its own first moment is lost, and across the beam 5 panels lose 4 % of the bottom's
+# roll moment (Σ y² against ∫ y² dy). In 25 s beam waves the free vessel's roll RAO was
+# 0.90 with 100 × 5 × 4 panels and is 0.97 with these (`response_amplitudes`).
+HULL_PANELS = (100, 22, 8)
 #: The wetted surfaces of `reference_hydrodynamics`: MODEL.md §8's bottom, or the box's
 #: bottom, sides and ends (`vesselsim.hydro.waves.WettedBox`).
 WETTED = ("bottom", "hull")
@@ -131,8 +136,9 @@ def reference_hydrodynamics(wetted: str = "bottom"):
     """Added mass, damping, drag, drift and the wave panels of MODEL.md §12.
 
     wetted: "bottom", the 100 × 5 bottom panels of MODEL.md §8 (the paper's model), or
-    "hull", the whole wetted box: the same bottom plus 100 × 4 panels on each side and
-    5 × 4 on each end, to the design waterline.
+    "hull", the whole wetted box to the design waterline (`HULL_PANELS`: 100 × 22 on the
+    bottom, 100 × 8 on each side, 22 × 8 on each end), its diffraction forces acting on
+    the waterplane (`vesselsim.hydro.waves.DIFFRACTION_LEVERS`).
 
     Heave, roll and pitch damping are fractions of critical, 2ζ sqrt(K (M + A)), with the
     vessel-alone stiffnesses ρ g A_w, ρ g ∇ GM_T and ρ g ∇ GM_L.
@@ -156,7 +162,7 @@ def reference_hydrodynamics(wetted: str = "bottom"):
     if wetted == "bottom":
         panels = box_bottom_grid(HULL_LENGTH, HULL_BEAM, DESIGN_DRAUGHT, *PANELS)
     else:
-        panels = wetted_box(HULL_LENGTH, HULL_BEAM, DESIGN_DRAUGHT, *PANELS, WALL_PANELS)
+        panels = wetted_box(HULL_LENGTH, HULL_BEAM, DESIGN_DRAUGHT, *HULL_PANELS)
     return Hydrodynamics(
         hull, panels, added, linear, DRAG_COEFFICIENT, DRIFT_COEFFICIENTS, RHO_WATER, GRAVITY
     )

@@ -6,6 +6,8 @@ over that wall by Gauss–Legendre quadrature (independent of the panel code), w
 force also against its closed-form integral.
 """
 
+import functools as ft
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -26,7 +28,7 @@ from vesselsim.hydro.waves import (  # noqa: E402
     wetted_box,
 )
 from vesselsim.kinematics import rotation  # noqa: E402
-from vesselsim.reference import reference_hydrodynamics  # noqa: E402
+from vesselsim.reference import HULL_PANELS, reference_hydrodynamics  # noqa: E402
 
 RHO, G = 1025.0, 9.81
 L, B, T0 = 107.0, 22.0, 5.1184
@@ -35,7 +37,10 @@ BOX = wetted_box(L, B, T0, 100, 5, 4)
 MESH = BOX.to_mesh()
 
 excite_box = jax.jit(wave_excitation_box, static_argnames="diffraction")
-excite_mesh = jax.jit(wave_excitation_mesh, static_argnames="diffraction")
+# The box's diffraction forces act on the waterplane (DIFFRACTION_LEVERS); the same panels
+# as a general mesh, with the same convention.
+mesh_excitation = ft.partial(wave_excitation_mesh, diffraction_lever="waterplane")
+excite_mesh = jax.jit(mesh_excitation, static_argnames="diffraction")
 walls = jax.jit(box_wall_loads, static_argnames="diffraction")
 make_sea = jax.jit(sea_state, static_argnums=3)
 
@@ -104,7 +109,9 @@ def test_walls_sum_to_the_total_and_the_dispatch_picks_the_box():
     total = wave_excitation(BOX, sea, 12.0, pos, rot, ADDED)
     np.testing.assert_allclose(np.sum(np.asarray(each), axis=0), total, rtol=1e-12, atol=1e-6)
     hydro = reference_hydrodynamics("hull")
-    assert isinstance(hydro.panels, WettedBox) and hydro.panels.n_panels == BOX.n_panels
+    assert isinstance(hydro.panels, WettedBox)
+    assert (hydro.panels.n_x, hydro.panels.n_y, hydro.panels.n_z) == HULL_PANELS
+    assert hydro.panels.diffraction_lever == "waterplane"
     with pytest.raises(ValueError, match="wetted"):
         reference_hydrodynamics("sides")
 
@@ -200,12 +207,26 @@ def test_gradients_of_the_closed_form_match_the_panel_sum():
     sea = make_sea(1.5, 9.0, 3.0, 30, 0.7, jax.random.PRNGKey(6))
     x = jnp.array([40.0, 3.0, -2.0, 0.3, 0.1, -0.04, 0.5])
     got = np.asarray(jax.jit(jax.jacrev(load), static_argnums=1)(x, wave_excitation_box, BOX, sea))
-    ref = np.asarray(
-        jax.jit(jax.jacfwd(load), static_argnums=1)(x, wave_excitation_mesh, MESH, sea)
-    )
+    ref = np.asarray(jax.jit(jax.jacfwd(load), static_argnums=1)(x, mesh_excitation, MESH, sea))
     for row in range(6):
         scale = np.abs(ref[row]).max()
         np.testing.assert_allclose(got[row], ref[row], atol=1e-9 * scale)
+
+
+def test_diffraction_at_the_panels_matches_the_mesh_too():
+    """The paper's convention (forces at their panels) on the box, against the mesh."""
+    box = wetted_box(L, B, T0, 100, 5, 4, diffraction_lever="panel")
+    sea = make_sea(1.5, 9.0, 3.0, 30, 0.7, jax.random.PRNGKey(2))
+    rot = rotation(jnp.array([0.05, -0.02, 0.7]))
+    pos = jnp.array([3.0, -1.0, 0.2])
+    got = excite_box(box, sea, 11.0, pos, rot, ADDED)
+    ref = wave_excitation_mesh(box.to_mesh(), sea, 11.0, pos, rot, ADDED)
+    assert _rel_err(got, ref) <= 1e-10
+    # The conventions differ in the torque alone, by the moment of the forces' depth,
+    other = excite_box(BOX, sea, 11.0, pos, rot, ADDED)
+    np.testing.assert_allclose(np.asarray(other)[:3], np.asarray(got)[:3], rtol=1e-12)
+    # Most in roll: the sway force's depth below the waterplane.
+    assert abs(float(other[3]) - float(got[3])) > 0.1 * abs(float(got[3]))
 
 
 def test_bad_box_input_is_rejected():
@@ -213,5 +234,7 @@ def test_bad_box_input_is_rejected():
         wetted_box(L, B, T0, 5, 5, 0)
     with pytest.raises(ValueError, match="keel_z"):
         wetted_box(L, B, 0.0, 5, 5, 2)
+    with pytest.raises(ValueError, match="diffraction_lever"):
+        wetted_box(L, B, T0, 5, 5, 2, diffraction_lever="keel")
     with pytest.raises(ValueError, match="beam"):
         wetted_box(L, -1.0, T0, 5, 5, 2)
