@@ -205,8 +205,8 @@ moves with the water feels no net diffraction and radiation force, and it must f
 net moment either: so the distributed diffraction forces of the whole wetted hull act on
 the waterplane ("waterplane"), above their panels. At their panels ("panel", the paper's
 bottom) the sway term A22 a acting at depth against −A22 ÿ at the origin would leave a
-spurious roll couple; on the reference box in 30 s beam waves, 16 % of the roll
-excitation."""
+spurious roll couple: on the reference box (`vesselsim.reference.HULL_PANELS`) in 30 s
+beam waves of 0.05 m, a roll excitation of 1.10e5 N·m instead of 1.32e5 N·m (17 % less)."""
 _WATERPLANE = np.array([1.0, 1.0, 0.0])
 
 
