@@ -424,8 +424,9 @@ def solve_closed_loop_fixed(
         return carry, carry[0]
 
     _, flat = jax.lax.scan(save_interval, (flat0, solver_state), ts[:-1])
-    ys = jax.vmap(unflatten)(jnp.concatenate([flat0[None], flat]))
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(ys)]))
+    flat = jnp.concatenate([flat0[None], flat])
+    ys = jax.vmap(unflatten)(flat)
+    finite = jnp.all(jnp.isfinite(flat))
     result = diffrax.RESULTS.where(finite, diffrax.RESULTS.successful, diffrax.RESULTS.nonfinite)
     signals = jax.vmap(lambda t, s: closed_loop_rhs(t, s, loop)[1])(ts, ys)
     num_steps = jnp.asarray((ts.shape[0] - 1) * steps_per_save)

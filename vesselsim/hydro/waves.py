@@ -265,6 +265,7 @@ def wave_excitation_mesh(
 
     pressure = rho * g * (decay_sin @ sea.amplitude)  # (P,) p_D [Pa]
     forces = -(pressure * mesh.areas)[:, None] * mesh.normals
+    torque = jnp.sum(jnp.cross(centres, forces), axis=0)
     if diffraction:
         w = sea.omega**2 * sea.amplitude
         a_h = (decay * jnp.cos(chi)) @ w
@@ -275,9 +276,8 @@ def wave_excitation_mesh(
         added = jnp.asarray(added_mass_diag, dtype=float)
         inertial = weights[:, None] * accel_b * added[None, :]
         levers = centres if diffraction_lever == "panel" else centres * _WATERPLANE[None, :]
-        torque = jnp.sum(jnp.cross(centres, forces) + jnp.cross(levers, inertial), axis=0)
-        return jnp.concatenate([jnp.sum(forces + inertial, axis=0), torque])
-    torque = jnp.sum(jnp.cross(centres, forces), axis=0)
+        forces = forces + inertial
+        torque = torque + jnp.sum(jnp.cross(levers, inertial), axis=0)
     return jnp.concatenate([jnp.sum(forces, axis=0), torque])
 
 
@@ -362,10 +362,6 @@ def _dirichlet_parts(a, counts: tuple[int, ...]):
 
 
 @ft.partial(jax.custom_jvp, nondiff_argnums=(1,))
-def _dirichlet_pair(a, counts: tuple[int, ...]):
-    return _dirichlet_parts(a, counts)[:2]
-
-
 def _dirichlet(a, counts: tuple[int, ...]):
     """D(a) = Σ_m e^(m a) and D'(a) = Σ_m m e^(m a), m = −(n−1)/2 … (n−1)/2, complex a.
 
@@ -386,7 +382,7 @@ def _dirichlet(a, counts: tuple[int, ...]):
     made the pose's reverse-mode pass through the wave load cost more than twice the load
     itself in the tuning gradient.
     """
-    return _dirichlet_pair(a, counts)
+    return _dirichlet_parts(a, counts)[:2]
 
 
 def _dirichlet_jvp(counts, primals, tangents):
@@ -395,7 +391,7 @@ def _dirichlet_jvp(counts, primals, tangents):
     return (d, dd), (dd * da, ddd * da)
 
 
-_dirichlet_pair.defjvp(_dirichlet_jvp)
+_dirichlet.defjvp(_dirichlet_jvp)
 
 
 def _step_exponents(sea: SeaState, rotation, column: int, step) -> Array:
