@@ -8,6 +8,9 @@ cost of one reverse-mode gradient (what an implicit solver's Jacobian or a tunin
 pays), and the O(N) vs O(N²) drift. "µs / call" includes Python dispatch of a jitted
 call; "µs in graph" is the cost inside one compiled loop, as in a diffrax solve.
 
+Also the closed form on the whole wetted box (`wetted_box`, bottom, sides and ends; the
+reference model's `HULL_PANELS` by default).
+
 Run: python benchmarks/bench_waves.py [--repeats 2000]
 """
 
@@ -29,8 +32,10 @@ from vesselsim.hydro.drift import drift_force, drift_force_double_sum  # noqa: E
 from vesselsim.hydro.sea import sea_state  # noqa: E402
 from vesselsim.hydro.waves import (  # noqa: E402
     box_bottom_grid,
+    wave_excitation_box,
     wave_excitation_grid,
     wave_excitation_mesh,
+    wetted_box,
 )
 from vesselsim.kinematics import rotation  # noqa: E402
 
@@ -98,10 +103,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2000)
     parser.add_argument("--panels", type=int, nargs=2, default=(100, 5), metavar=("NX", "NY"))
     parser.add_argument("--components", type=int, default=50)
+    parser.add_argument(
+        "--box-panels", type=int, nargs=3, default=(100, 22, 8), metavar=("NX", "NY", "NZ")
+    )
     opts = parser.parse_args()
 
     grid = box_bottom_grid(L, B, T0, *opts.panels)
     mesh = grid.to_mesh()
+    box = wetted_box(L, B, T0, *opts.box_panels)
     sea = sea_state(1.5, 8.0, 3.0, opts.components, np.pi, jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)
     poses = []
@@ -118,11 +127,15 @@ def main() -> None:
     def grid_fn(hull, sea, added, t, position, theta):
         return wave_excitation_grid(hull, sea, t, position, rotation(theta), added)
 
+    def box_fn(hull, sea, added, t, position, theta):
+        return wave_excitation_box(hull, sea, t, position, rotation(theta), added)
+
     def grad_yaw(fn):
         return jax.grad(lambda *a: fn(*a)[4], argnums=5)
 
     mesh_args = [(mesh, sea, ADDED, *p) for p in poses]
     grid_args = [(grid, sea, ADDED, *p) for p in poses]
+    box_args = [(box, sea, ADDED, *p) for p in poses]
 
     print(f"jax {jax.__version__}, backend {jax.default_backend()}, devices {jax.devices()}")
     print(
@@ -140,6 +153,8 @@ def main() -> None:
         ("excitation, closed form", grid_fn, grid_args),
         ("d M_y / dΘ, panel sum", grad_yaw(mesh_fn), mesh_args),
         ("d M_y / dΘ, closed form", grad_yaw(grid_fn), grid_args),
+        ("excitation, whole box", box_fn, box_args),
+        ("d M_y / dΘ, whole box", grad_yaw(box_fn), box_args),
     ]:
         compile_s, us = _time(jax.jit(fn), args, opts.repeats)
         in_graph = _time_in_graph(fn, args, opts.repeats)
@@ -160,9 +175,11 @@ def main() -> None:
     ref = np.asarray(jax.jit(mesh_fn)(*mesh_args[0]))
     err = np.max(np.abs(ref - np.asarray(jax.jit(grid_fn)(*grid_args[0]))) / np.abs(ref).max())
     speedup = results["excitation, panel sum"] / results["excitation, closed form"]
+    box_ratio = results["excitation, whole box"] / results["excitation, closed form"]
     print(
         f"\nin graph, the closed form is {speedup:.1f}x faster; "
-        f"relative difference at one pose {err:.2g}"
+        f"relative difference at one pose {err:.2g}; the whole wetted box "
+        f"({box.n_x} x {box.n_y} x {box.n_z}) costs {box_ratio:.2f}x the bottom"
     )
 
 

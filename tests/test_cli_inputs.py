@@ -102,6 +102,7 @@ CASE_ONLY = [
     (["--gains", "{misspelt.json}"], "omgea_n"),
     (["--crane-gains", "{adir}"], "--crane-gains"),
     (["--crane-gains", "{tmp}/missing.json"], "--crane-gains"),
+    (["--wetted", "sides"], "--wetted"),
     (["--unknown-option"], "--unknown-option"),
 ]
 DEMO = [
@@ -303,6 +304,32 @@ def test_a_case_name_is_not_split_into_letters(monkeypatch):
     with pytest.raises(SimulationError):
         case_study.run_case_study("loaded", duration=1.0)
     assert seen["cases"] == ("loaded",)
+
+
+def test_the_wetted_surface_reaches_the_model_and_is_checked(monkeypatch, tmp_path):
+    """--wetted offers exactly the reference model's surfaces, reaches `run_case_study`, and
+    a bad surface given to the library is refused by name."""
+    from vesselsim.reference import WETTED
+
+    action = next(
+        a
+        for a in cli.build_parser()._subparsers._group_actions[0].choices["case-study"]._actions
+        if a.dest == "wetted"
+    )
+    assert tuple(action.choices) == WETTED
+    seen = {}
+
+    def stop(*args, **kwargs):
+        seen.update(kwargs)
+        raise SimulationError("stopped here")
+
+    monkeypatch.setattr(case_study, "run_case_study", stop)
+    argv = ["case-study", "--wetted", "hull", "--duration", "20", "--out", str(tmp_path / "o")]
+    assert ui.run_command("vesselsim", cli.main, argv) == ui.EXIT_SOLVE
+    assert seen["wetted"] == "hull"
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match="wetted must be one of"):
+        case_study.run_case_study("loaded", duration=1.0, wetted="sides")
 
 
 def test_a_nan_pose_is_refused_by_the_mass_matrix():

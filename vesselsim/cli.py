@@ -180,7 +180,8 @@ def run_case_study_command(args) -> dict:
     print(
         f"vesselsim case-study: {', '.join(cases)}; {args.duration:g} s; Hs {args.hs:g} m, "
         f"Tp {args.tp:g} s, waves from {args.waves_from:g}°, seed {args.seed}; "
-        f"payload {args.payload_mass / 1e3:g} t on {args.wire_length:g} m of wire"
+        f"payload {args.payload_mass / 1e3:g} t on {args.wire_length:g} m of wire; "
+        f"waves on the {args.wetted}"
     )
     dp = None
     if args.gains is not None:
@@ -219,6 +220,7 @@ def run_case_study_command(args) -> dict:
         crane_design=crane_design,
         payload=reference_payload(args.payload_mass),
         wire_length=args.wire_length,
+        wetted=args.wetted,
     )
     # Which gains the run used goes into results.nc and report.md with its other parameters.
     result.info["dp_gains"] = str(args.gains) if args.gains else "default"
@@ -293,6 +295,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     case.add_argument(
         "--wire-length", type=float, default=40.0, metavar="M", help="wire length [m]"
+    )
+    case.add_argument(
+        "--wetted",
+        choices=("bottom", "hull"),  # `reference.WETTED`; the parser imports no JAX
+        default="bottom",
+        help="where the wave pressure acts: bottom (the paper's flat bottom, default) or "
+        "hull (bottom, sides and ends of the wetted box)",
     )
     case.add_argument("--out", default="results/case-study", help="output directory")
     case.add_argument(

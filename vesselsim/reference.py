@@ -382,17 +382,18 @@ def reference_crane_controller(model: VesselModel | None = None, **options) -> C
     return default_crane_controller(model.multibody, model.crane_pose, **options)
 
 
-def case_study_loop(wire: bool | float = True, seed: int = 0):
+def case_study_loop(wire: bool | float = True, seed: int = 0, wetted: str = "bottom"):
     """(ClosedLoop, initial state) of the §13 case study in the reference sea `seed`: the
-    loaded (wire=True), unloaded (0.0) or wire-less (False) model, the manoeuvre's DP
-    controller and the crane drives tuned at the unloaded pose, as `run_case_study` builds
-    them; leaves canonical (float64 arrays), ready for jit."""
+    loaded (wire=True), unloaded (0.0) or wire-less (False) model with waves on the
+    `wetted` surface, the manoeuvre's DP controller and the crane drives tuned at the
+    unloaded pose, as `run_case_study` builds them; leaves canonical (float64 arrays),
+    ready for jit."""
     from .simulate import canonical
     from .system import ClosedLoop, initial_closed_loop_state
 
-    model = reference_model(wire=wire)
+    model = reference_model(wire=wire, wetted=wetted)
     ctrl = default_dp_controller(schedule=case_study_schedule(), start=case_study_initial())
-    q_unloaded = initial_closed_loop_state(reference_model(wire=0.0), ctrl).q
+    q_unloaded = initial_closed_loop_state(reference_model(wire=0.0, wetted=wetted), ctrl).q
     crane = default_crane_controller(model.multibody, q_unloaded[6:])
     state = initial_closed_loop_state(model, ctrl, None, crane)
     loop, state = canonical((ClosedLoop(model, reference_environment(seed), ctrl, crane), state))

@@ -307,13 +307,17 @@ def test_singular_case_has_finite_gradients_equal_to_panel_sum():
 
 def test_dirichlet_sums_match_direct_sums():
     """D, D' and D'' (the derivative of D' that its custom JVP uses) against Σ m^j e^(m a)
-    summed term by term, in the Taylor and the closed-form branches, past a period of
-    Im a, and with Re(n a/2) beyond ±37 (where e^x − 1 rounds to −1)."""
+    summed term by term, and the spans e^(±n a/2) against numpy's exp, in the Taylor and
+    the closed-form branches, past a period of Im a, and with Re(n a/2) beyond ±37 (where
+    e^x − 1 rounds to −1)."""
     rng = np.random.default_rng(5)
     for n in (1, 2, 5, 100):
         for scale in (1e-4, 1e-2, 0.1, 1.0):
             a = (rng.normal(size=8) + 3j * rng.normal(size=8)) * scale
-            got = _dirichlet_parts(jnp.asarray(a)[None, :], (n,))
+            *got, spans = _dirichlet_parts(jnp.asarray(a)[None, :], (n,))
+            for sign, span in zip((1.0, -1.0), np.asarray(spans)[:, 0], strict=True):
+                ref = np.exp(sign * 0.5 * n * a)
+                assert np.max(np.abs(span - ref) / np.abs(ref)) < 1e-13, (n, scale, sign)
             m = np.arange(n) - 0.5 * (n - 1)
             terms = np.exp(m[:, None] * a[None, :])
             for j, value in enumerate(got):
@@ -324,24 +328,27 @@ def test_dirichlet_sums_match_direct_sums():
 
 
 def test_dirichlet_tangents_are_the_next_sums():
-    """The custom JVP of (D, D'): forward and reverse mode against central differences of
-    the sums themselves along a complex direction, on both branches."""
+    """The custom JVP of (D, D', spans): forward and reverse mode against central
+    differences of the sums themselves along a complex direction, on both branches."""
     a0 = jnp.asarray([[0.3 + 0.2j, 1e-3 - 2e-3j, -1.5 + 2.8j, 0.02 + 3.1j]])
     da = jnp.asarray([[0.7 - 0.4j, 0.2 + 0.9j, -0.3 + 0.1j, 1.0 + 0.5j]])
     for n in (1, 3, 100):
         h = 1e-6 / n
-        (d, dd), (td, tdd) = jax.jvp(lambda a, n=n: _dirichlet(a, (n,)), (a0,), (da,))
+        (d, dd, spans), (td, tdd, tspans) = jax.jvp(
+            lambda a, n=n: _dirichlet(a, (n,)), (a0,), (da,)
+        )
         plus, minus = _dirichlet(a0 + h * da, (n,)), _dirichlet(a0 - h * da, (n,))
-        for tangent, p, m in zip((td, tdd), plus, minus, strict=True):
+        for tangent, p, m in zip((td, tdd, tspans), plus, minus, strict=True):
             fd = (np.asarray(p) - np.asarray(m)) / (2 * h)
             np.testing.assert_allclose(np.asarray(tangent), fd, rtol=1e-6, atol=1e-6 * n**2)
         # Reverse mode is the transpose of the same linear map: <ct, J da> both ways.
         _, pullback = jax.vjp(lambda a, n=n: _dirichlet(a, (n,)), a0)
-        ct = (jnp.ones_like(a0), 0.5j * jnp.ones_like(a0))
+        ct = (jnp.ones_like(a0), 0.5j * jnp.ones_like(a0), (0.25 - 0.1j) * jnp.ones_like(spans))
         (ct_a,) = pullback(ct)
         lhs = np.sum(np.real(np.asarray(ct_a) * np.asarray(da)))
-        rhs = np.sum(
-            np.real(np.asarray(ct[0]) * np.asarray(td) + np.asarray(ct[1]) * np.asarray(tdd))
+        rhs = sum(
+            np.sum(np.real(np.asarray(c) * np.asarray(t)))
+            for c, t in zip(ct, (td, tdd, tspans), strict=True)
         )
         assert abs(lhs - rhs) <= 1e-10 * max(1.0, abs(rhs))
 

@@ -294,22 +294,51 @@ def _centred_power_sums(n: int) -> np.ndarray:
     return np.array([np.sum(m ** (2 * q)) for q in range(_TAYLOR_ORDER + 2)])
 
 
-def _csinh_ccosh(z):
-    """sinh z and cosh z for complex z from real functions, accurate for small z.
+def _computed_once(values, live):
+    """`values` (a pytree of arrays), each evaluated once.
+
+    XLA's CPU fusion copies an elementwise producer into every fusion that consumes it, and
+    counts f64 sin, cos and exp as cheap enough to copy: in the bottom grid's kernel the
+    sines of its two (2, N) arguments were evaluated in 3 fusions forward and in 13 in the
+    reverse pass (an `optimization_barrier` is dropped before fusion). The outputs of a
+    conditional are buffers, so passing the transcendentals through one evaluates each
+    once: the kernel went from 26.1 to 17.0 µs and its pose gradient from 47.4 to 21.8 µs
+    (benchmarks/bench_waves.py, in a compiled loop).
+
+    live: the predicate, `t` finite (the other branch is NaN, which is what a non-finite
+    time gives anyway). It must be traced, or XLA folds the conditional away, and
+    unbatched, or vmap makes the conditional a select (exact, but copied again). The time
+    is both: traced inside a solve, and shared by the members of a fixed-step batch.
+    """
+    return jax.lax.cond(
+        live, lambda v: v, lambda v: jax.tree.map(lambda x: jnp.full_like(x, jnp.nan), v), values
+    )
+
+
+def _csinh_ccosh(z, live=True):
+    """(sinh z, cosh z, e^z, e^−z) for complex z from real functions, accurate for small z.
 
     Built on one `expm1` instead of `sinh` and `cosh`, which cost about four times as much
     on XLA's CPU backend; sinh x = (e^x − 1)(1 + e^−x)/2 keeps full relative accuracy as
     x → 0. Evaluated at |x| (sinh odd, cosh even): at x < −37, e^x − 1 rounds to −1 and
     e^−x = 1/(1 + (e^x − 1)) would divide by zero. Fine for |Re z| < 700 (no overflow).
+    live: as `_computed_once`.
     """
     x, y = jnp.real(z), jnp.imag(z)
     negative = x < 0
-    em = jnp.expm1(jnp.where(negative, -x, x))
+    em, sy, cy = _computed_once(
+        (jnp.expm1(jnp.where(negative, -x, x)), jnp.sin(y), jnp.cos(y)), live
+    )
     inv = 1.0 / (1.0 + em)  # e^−|x|
     shx = 0.5 * em * (1.0 + inv) * jnp.where(negative, -1.0, 1.0)
     chx = 0.5 * (1.0 + em + inv)
-    sy, cy = jnp.sin(y), jnp.cos(y)
-    return jax.lax.complex(shx * cy, chx * sy), jax.lax.complex(chx * cy, shx * sy)
+    ex, e_x = jnp.where(negative, inv, 1.0 + em), jnp.where(negative, 1.0 + em, inv)
+    return (
+        jax.lax.complex(shx * cy, chx * sy),
+        jax.lax.complex(chx * cy, shx * sy),
+        jax.lax.complex(ex * cy, ex * sy),
+        jax.lax.complex(e_x * cy, -e_x * sy),
+    )
 
 
 def _horner(a_small, coefficients):
@@ -321,8 +350,8 @@ def _horner(a_small, coefficients):
     return total
 
 
-def _dirichlet_parts(a, counts: tuple[int, ...]):
-    """(D, D', D'') of `_dirichlet`, D'' = Σ_m m² e^(m a) = dD'/da."""
+def _dirichlet_parts(a, counts: tuple[int, ...], live=True):
+    """(D, D', D'', spans) of `_dirichlet`, D'' = Σ_m m² e^(m a) = dD'/da."""
     n = np.array(counts, dtype=float)[:, None]
     turns = jax.lax.stop_gradient(jnp.round(jnp.imag(a) / (2.0 * jnp.pi)))
     a = a - 2j * jnp.pi * turns
@@ -330,8 +359,10 @@ def _dirichlet_parts(a, counts: tuple[int, ...]):
 
     small = (jnp.real(a) ** 2 + jnp.imag(a) ** 2) * n**2 < _TAYLOR_RADIUS**2
     a_big = jnp.where(small, 1.0 + 0.0j, a)  # n·|1| >= 0.5: the placeholder is never small
-    sh, ch = _csinh_ccosh(0.5 * a_big)
-    shn, chn = _csinh_ccosh(0.5 * n * a_big)
+    # Only 1/sinh(a/2) needs the placeholder; sinh, cosh and e^(±z) at z = n a/2 are entire.
+    (sh, shn), (ch, chn), (_, up), (_, down) = _csinh_ccosh(
+        jnp.stack([0.5 * a_big, 0.5 * n * a]), live
+    )
     # 1/sh as conj(sh)/|sh|²: one real division instead of XLA's overflow-guarded complex
     # division. Here |a/2| >= 1/(4n) with |Im a/2| <= π/2, where sinh has no zero, so
     # |sh| is bounded away from 0. (|sh|² overflows only for |Re a| > 700, a depth change
@@ -358,12 +389,15 @@ def _dirichlet_parts(a, counts: tuple[int, ...]):
     d = jnp.where(small, d_small, d_big) * sign
     dd = jnp.where(small, dd_small, dd_big) * sign
     ddd = jnp.where(small, ddd_small, ddd_big) * sign
-    return d, dd, ddd
+    # e^(n a/2) = (−1)^(n T) e^(n a_r/2): the reduction of Im a, undone.
+    span_sign = 1.0 - 2.0 * jnp.mod(turns * n, 2.0)
+    return d, dd, ddd, jnp.stack([up, down]) * span_sign[None]
 
 
 @ft.partial(jax.custom_jvp, nondiff_argnums=(1,))
-def _dirichlet(a, counts: tuple[int, ...]):
-    """D(a) = Σ_m e^(m a) and D'(a) = Σ_m m e^(m a), m = −(n−1)/2 … (n−1)/2, complex a.
+def _dirichlet(a, counts: tuple[int, ...], live=True):
+    """D(a) = Σ_m e^(m a), D'(a) = Σ_m m e^(m a), m = −(n−1)/2 … (n−1)/2, and the spans
+    e^(±n a/2), complex a: (D, D', spans) with spans (2, rows, N) = [e^(n a/2), e^(−n a/2)].
 
     `a` has shape (len(counts), N): row r uses n = counts[r] terms (both grid axes in one
     pass, which halves the compiled graph).
@@ -381,14 +415,22 @@ def _dirichlet(a, counts: tuple[int, ...]):
     (through expm1, sin, cos, the complex divisions and both branches of each `where`)
     made the pose's reverse-mode pass through the wave load cost more than twice the load
     itself in the tuning gradient.
+
+    The spans carry a quantity from a grid's centre to its edge, n/2 steps away: the box's
+    walls take their centre exponents from the bottom's through them, with no
+    transcendental of their own (`box_wall_loads`).
+
+    live: as `_computed_once`.
     """
-    return _dirichlet_parts(a, counts)[:2]
+    d, dd, _, spans = _dirichlet_parts(a, counts, live)
+    return d, dd, spans
 
 
 def _dirichlet_jvp(counts, primals, tangents):
-    (a,), (da,) = primals, tangents
-    d, dd, ddd = _dirichlet_parts(a, counts)
-    return (d, dd), (dd * da, ddd * da)
+    (a, live), (da, _) = primals, tangents
+    d, dd, ddd, spans = _dirichlet_parts(a, counts, live)
+    rate = 0.5 * np.array([1.0, -1.0])[:, None, None] * np.array(counts, dtype=float)[:, None]
+    return (d, dd, spans), (dd * da, ddd * da, rate * spans * da[None])
 
 
 _dirichlet.defjvp(_dirichlet_jvp)
@@ -408,7 +450,10 @@ def _centre_exponent(sea: SeaState, t, position, rotation, centre_b) -> Array:
     cb, sb = jnp.cos(sea.direction), jnp.sin(sea.direction)
     k = sea.wavenumber
     chi = sea.omega * t + sea.phase - k * (centre_n[0] * cb + centre_n[1] * sb)
-    return jnp.exp(-k * centre_n[2]) * jax.lax.complex(jnp.cos(chi), jnp.sin(chi))
+    decay, cos, sin = _computed_once(
+        (jnp.exp(-k * centre_n[2]), jnp.cos(chi), jnp.sin(chi)), jnp.isfinite(t)
+    )
+    return decay * jax.lax.complex(cos, sin)
 
 
 _EX, _EY, _EZ = np.eye(3)
@@ -498,7 +543,7 @@ def wave_excitation_grid(
     steps = jnp.stack(
         [_step_exponents(sea, rotation, 0, dx), _step_exponents(sea, rotation, 1, dy)]
     )
-    (d_a, d_b), (dd_a, dd_b) = _dirichlet(steps, (grid.n_x, grid.n_y))
+    (d_a, d_b), (dd_a, dd_b), _ = _dirichlet(steps, (grid.n_x, grid.n_y), jnp.isfinite(t))
     # Rows: Σ_ij e^(…), Σ_ij m_x e^(…), Σ_ij m_y e^(…), each (N,).
     sums = base[None, :] * jnp.stack([d_a * d_b, dd_a * d_b, d_a * dd_b])  # (3, N)
     added = None if added_mass_diag is None else jnp.asarray(added_mass_diag, dtype=float)
@@ -641,8 +686,11 @@ def box_wall_loads(
     indices, so its sums are e^(−k d_c + iχ_c) D(a_u) D(a_v) (and D' for the moments), with
     a_u, a_v the exponent's change per step along the wall's body axes. The walls share
     their steps along x (bottom, sides), y (bottom, ends) and z (sides, ends): three
-    Dirichlet sums serve all five. The diffraction term weighs each panel by its share of
-    the whole wetted area. Each row is [force (3) N, torque about the body origin (3)
+    Dirichlet sums serve all five. Each wall's centre lies half the box (n/2 steps) along
+    one or two of those axes from the bottom's centre, so its e^(−k d_c + iχ_c) is the
+    bottom's times the spans e^(±n a/2) that the sums already hold: one set of
+    transcendentals for the whole box. The diffraction term weighs each panel by its share
+    of the whole wetted area. Each row is [force (3) N, torque about the body origin (3)
     N·m], body frame. Other arguments as `wave_excitation_mesh`.
     """
     _check_pose(position, rotation, added_mass_diag, diffraction)
@@ -650,21 +698,33 @@ def box_wall_loads(
     rotation = jnp.asarray(rotation, dtype=float)
     steps = (box.length / box.n_x, box.beam / box.n_y, box.keel_z / box.n_z)
     rows = jnp.stack([_step_exponents(sea, rotation, i, steps[i]) for i in range(3)])
-    d, dd = _dirichlet(rows, (box.n_x, box.n_y, box.n_z))
+    d, dd, (up, down) = _dirichlet(rows, (box.n_x, box.n_y, box.n_z), jnp.isfinite(t))
+    planes = box.planes()
+    bottom = _centre_exponent(sea, t, position, rotation, planes[0][0])
+    # From the bottom's centre: up (down) half the box along y to starboard (port), along
+    # x to the bow (stern), and always up half the draught to mid-depth.
+    bases = jnp.stack(
+        [bottom, bottom * up[1] * down[2], bottom * down[1] * down[2]]
+        + [bottom * up[0] * down[2], bottom * down[0] * down[2]]
+    )  # (walls, N), in the order of `WALLS`
+    axis_u = np.array([plane[9][0] for plane in planes])
+    axis_v = np.array([plane[9][1] for plane in planes])
+    sums = bases[:, None, :] * jnp.stack(
+        [d[axis_u] * d[axis_v], dd[axis_u] * d[axis_v], d[axis_u] * dd[axis_v]], axis=1
+    )  # (walls, 3, N)
+    stacked = tuple(
+        jnp.stack([jnp.asarray(plane[i], dtype=float) for plane in planes]) for i in range(8)
+    )
     added = None if added_mass_diag is None else jnp.asarray(added_mass_diag, dtype=float)
-    loads = []
-    for c, u, v, n, du, dv, a, w, _, (iu, iv) in box.planes():
-        base = _centre_exponent(sea, t, position, rotation, c)
-        sums = base[None, :] * jnp.stack([d[iu] * d[iv], dd[iu] * d[iv], d[iu] * dd[iv]])
-        plane = (c, u, v, n, du, dv, a, w)
-        loads.append(
-            jnp.concatenate(
-                _plane_load(
-                    sums, plane, sea, rotation, added, rho, g, diffraction, box.diffraction_lever
-                )
-            )
+
+    def one_wall(wall_sums, plane):
+        force, torque = _plane_load(
+            wall_sums, plane, sea, rotation, added, rho, g, diffraction, box.diffraction_lever
         )
-    return jnp.stack(loads)
+        return jnp.concatenate([force, torque])
+
+    # One batched evaluation for the five walls: a fifth of the operations of five.
+    return jax.vmap(one_wall)(sums, stacked)
 
 
 def wave_excitation_box(

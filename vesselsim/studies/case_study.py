@@ -25,6 +25,7 @@ from ..reference import (
     SEA_GAMMA,
     SEA_HS,
     SEA_TP,
+    WETTED,
     WIRE_LENGTH,
     case_study_initial,
     case_study_schedule,
@@ -66,7 +67,9 @@ class CaseStudyResult:
     crane: CraneController | None = None
 
 
-def _check_inputs(cases, duration, hs, tp, dt, wire_length):
+def _check_inputs(cases, duration, hs, tp, dt, wire_length, wetted):
+    if wetted not in WETTED:
+        raise ValueError(f"wetted must be one of {list(WETTED)}, got {wetted!r}")
     unknown = [c for c in cases if c not in CASES]
     if unknown or not cases:
         raise ValueError(f"cases must be a non-empty subset of {list(CASES)}, got {list(cases)}")
@@ -97,6 +100,7 @@ def run_case_study(
     crane_design=None,
     payload: PayloadParams | None = None,
     wire_length: float = WIRE_LENGTH,
+    wetted: str = "bottom",
 ) -> CaseStudyResult:
     """Run the case study; returns the runs and the summary (see `summarise`).
 
@@ -110,11 +114,13 @@ def run_case_study(
     `vesselsim.CraneDesign` for the crane drives and reference model (default:
     `default_crane_controller`'s gains). payload: the load on the wire (default:
     `reference_payload()`, 100 t of steel); wire_length: the wire's unstretched length [m].
+    wetted: where the wave pressure acts, "bottom" (the paper's, MODEL.md §8) or "hull"
+    (the whole wetted box; `vesselsim.reference.WETTED`).
     """
     if isinstance(cases, str):
         cases = (cases,)
     cases = tuple(cases)
-    _check_inputs(cases, duration, hs, tp, dt, wire_length)
+    _check_inputs(cases, duration, hs, tp, dt, wire_length, wetted)
     payload = reference_payload() if payload is None else payload
     if not isinstance(payload, PayloadParams):
         raise ValueError(f"payload must be a PayloadParams, got {type(payload).__name__}")
@@ -127,9 +133,11 @@ def run_case_study(
     def wire(attached):
         return reference_wire(attached=attached, payload=payload, length=wire_length)
 
-    models = [reference_model(wire=wire(1.0 if c == "loaded" else 0.0)) for c in cases]
+    models = [
+        reference_model(wire=wire(1.0 if c == "loaded" else 0.0), wetted=wetted) for c in cases
+    ]
     # Tuned on the unloaded case: the crane gains come from the unloaded static pose.
-    q_unloaded = initial_closed_loop_state(reference_model(wire=wire(0.0)), dp).q
+    q_unloaded = initial_closed_loop_state(reference_model(wire=wire(0.0), wetted=wetted), dp).q
     crane = default_crane_controller(models[0].multibody, q_unloaded[6:])
     if crane_design is not None:
         from ..control.crane import joint_inertia
@@ -187,6 +195,7 @@ def run_case_study(
         hs_m=float(hs),
         tp_s=float(tp),
         waves_from_deg=float(waves_from_deg),
+        wetted=wetted,
         payload_mass_kg=float(payload.mass),
         wire_length_m=float(wire_length),
         save_interval_s=float(dt),
