@@ -36,6 +36,7 @@ import numpy as np
 
 from vesselsim.control.crane import default_crane_controller
 from vesselsim.reference import (
+    WETTED,
     default_dp_controller,
     reference_environment,
     reference_model,
@@ -112,12 +113,13 @@ def sea_grid(seeds=(0, 1), hs=(1.0, 2.0), tp=(6.0, 8.0, 10.0), relative_deg=(0.0
     return {"seed": cols[0].astype(int), "hs": cols[1], "tp": cols[2], "relative_deg": cols[3]}
 
 
-def _setup(payload: PayloadParams | None = None):
-    """The loaded case of the case study with `payload` (default: the reference 100 t)."""
-    model = reference_model(wire=reference_wire(payload=payload))
+def _setup(payload: PayloadParams | None = None, wetted: str = "bottom"):
+    """The loaded case of the case study with `payload` (default: the reference 100 t),
+    the waves on the `wetted` surface (`vesselsim.reference.WETTED`)."""
+    model = reference_model(wire=reference_wire(payload=payload), wetted=wetted)
     ctrl = default_dp_controller()
     q0 = initial_closed_loop_state(
-        reference_model(wire=reference_wire(attached=0.0, payload=payload)), ctrl
+        reference_model(wire=reference_wire(attached=0.0, payload=payload), wetted=wetted), ctrl
     ).q
     crane = default_crane_controller(model.multibody, q0[6:])
     state0 = initial_closed_loop_state(model, ctrl, None, crane)
@@ -186,9 +188,11 @@ def run_monte_carlo(
     rtol: float = 1e-4,
     progress: bool = True,
     payload: PayloadParams | None = None,
+    wetted: str = "bottom",
 ):
     """Simulate every member of `grid` (from `sea_grid`) in vmap chunks of `chunk`, with
-    `payload` on the wire (default: `reference_payload()`, 100 t).
+    `payload` on the wire (default: `reference_payload()`, 100 t) and the waves on the
+    `wetted` surface ("bottom", the paper's, or "hull", the whole wetted box).
 
     Returns (stats, info): stats a dict of (B,) arrays (STATS, plus the grid columns and
     "ok"), info the timings: wall and compile time [s], aggregate and single-run
@@ -199,7 +203,9 @@ def run_monte_carlo(
         raise ValueError(f"need horizon > settle >= 0 s, got horizon {horizon}, settle {settle}")
     if not (isinstance(chunk, int) and chunk >= 1):
         raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
-    model, ctrl, crane, state0 = _setup(payload)
+    if wetted not in WETTED:
+        raise ValueError(f"wetted must be one of {list(WETTED)}, got {wetted!r}")
+    model, ctrl, crane, state0 = _setup(payload, wetted)
     heading = float(ctrl.start[2])
     solver = default_solver(model, rtol)
     ts = jnp.arange(0.0, horizon + dt / 2, dt)
@@ -245,6 +251,7 @@ def run_monte_carlo(
         "chunk": chunk,
         "members": size,
         "horizon_s": horizon,
+        "wetted": wetted,
     }
     info["steps_max"] = int(np.max(np.concatenate(steps)))
     return out, info
@@ -267,13 +274,19 @@ jax.monitoring.register_event_duration_secs_listener(_count_compile)
 
 
 def measure_real_time_factors(
-    grid, horizon=300.0, settle=100.0, chunk=64, rtol=1e-4, payload: PayloadParams | None = None
+    grid,
+    horizon=300.0,
+    settle=100.0,
+    chunk=64,
+    rtol=1e-4,
+    payload: PayloadParams | None = None,
+    wetted: str = "bottom",
 ):
     """One member alone, then the whole grid in chunks; returns (stats, info) with the
     single-run and aggregate real-time factors (simulated s per wall s, compile time
     excluded) and the compile time [s], read from JAX's tracing and compile events."""
     one = {k: v[:1] for k, v in grid.items()}
-    options = dict(rtol=rtol, payload=payload)
+    options = dict(rtol=rtol, payload=payload, wetted=wetted)
     _, single = run_monte_carlo(one, horizon, settle, chunk=1, progress=False, **options)
     stats, info = run_monte_carlo(grid, horizon, settle, chunk=chunk, **options)
     run = info["solve_time_s"] - info["compile_time_s"]
@@ -468,6 +481,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_payload_argument(parser)
     parser.add_argument(
+        "--wetted",
+        choices=WETTED,
+        default="bottom",
+        help="where the wave pressure acts: bottom (the paper's, default) or hull (the "
+        "whole wetted box)",
+    )
+    parser.add_argument(
         "--max-roll", type=float, default=3.0, help=f"limit [deg], in (0, {ROLL_LIMIT_MAX:g}]"
     )
     parser.add_argument(
@@ -537,9 +557,11 @@ def main(argv=None) -> int:
     grid = sea_grid(seeds, hs, tp, relative)
     print(
         f"monte carlo: {len(grid['seed'])} sea states x {horizon:g} s, "
-        f"chunks of {min(chunk, len(grid['seed']))}"
+        f"chunks of {min(chunk, len(grid['seed']))}, waves on the {args.wetted}"
     )
-    stats, info = measure_real_time_factors(grid, horizon, settle, chunk, payload=payload)
+    stats, info = measure_real_time_factors(
+        grid, horizon, settle, chunk, payload=payload, wetted=args.wetted
+    )
     rows = operability(stats, limits)
     print(format_operability(rows, limits))
     print(

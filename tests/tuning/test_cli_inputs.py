@@ -211,6 +211,7 @@ CASES = [
     ("monte_carlo", lambda p: ["--seeds", "1", "1"], "--seeds"),
     ("monte_carlo", lambda p: ["--seeds", "-1"], "--seeds"),
     ("monte_carlo", lambda p: ["--payload-mass", "-5"], "--payload-mass"),
+    ("monte_carlo", lambda p: ["--wetted", "sides"], "--wetted"),
     (
         "monte_carlo",
         lambda p: ["--seeds", *map(str, range(1000)), "--hs", *map(str, range(20))],
@@ -362,7 +363,8 @@ def test_an_interrupt_is_exit_130_and_a_bug_keeps_its_traceback(tmp_path, monkey
         run_command("tune_dp", tune_dp.main, argv)
 
 
-def _fake_monte_carlo(grid, horizon, settle, chunk, payload=None):
+def _fake_monte_carlo(grid, horizon, settle, chunk, payload=None, wetted="bottom"):
+    assert wetted in ("bottom", "hull")
     n = len(grid["seed"])
     stats = {
         **grid,
