@@ -5,6 +5,8 @@ evaluation of the same discrete sum), the Froude–Krylov force against hand int
 the pressure over the bottom, and gradients against finite differences.
 """
 
+import itertools
+
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -309,40 +311,44 @@ def test_dirichlet_sums_match_direct_sums():
     """D, D' and D'' (the derivative of D' that its custom JVP uses) against Σ m^j e^(m a)
     summed term by term, and the spans e^(±n a/2) against numpy's exp, in the Taylor and
     the closed-form branches, past a period of Im a, and with Re(n a/2) beyond ±37 (where
-    e^x − 1 rounds to −1)."""
+    e^x − 1 rounds to −1); with the spans from transcendentals of their own and as n-th
+    powers of e^(±a/2) (the whole box's)."""
     rng = np.random.default_rng(5)
-    for n in (1, 2, 5, 100):
-        for scale in (1e-4, 1e-2, 0.1, 1.0):
-            a = (rng.normal(size=8) + 3j * rng.normal(size=8)) * scale
-            *got, spans = _dirichlet_parts(jnp.asarray(a)[None, :], (n,))
-            for sign, span in zip((1.0, -1.0), np.asarray(spans)[:, 0], strict=True):
-                ref = np.exp(sign * 0.5 * n * a)
-                assert np.max(np.abs(span - ref) / np.abs(ref)) < 1e-13, (n, scale, sign)
-            m = np.arange(n) - 0.5 * (n - 1)
-            terms = np.exp(m[:, None] * a[None, :])
-            for j, value in enumerate(got):
-                ref = np.sum(m[:, None] ** j * terms, axis=0)
-                # The size of the sum's terms (with 1 + |m|^j: D' vanishes for n = 1).
-                size = np.sum((1.0 + np.abs(m[:, None]) ** j) * np.abs(terms), axis=0)
-                assert np.max(np.abs(np.asarray(value)[0] - ref) / size) < 1e-11, (n, scale, j)
+    cases = itertools.product((1, 2, 5, 100), (1e-4, 1e-2, 0.1, 1.0), (False, True))
+    for n, scale, powers in cases:
+        a = (rng.normal(size=8) + 3j * rng.normal(size=8)) * scale
+        *got, spans = _dirichlet_parts(jnp.asarray(a)[None, :], (n,), powers=powers)
+        for sign, span in zip((1.0, -1.0), np.asarray(spans)[:, 0], strict=True):
+            ref = np.exp(sign * 0.5 * n * a)
+            assert np.max(np.abs(span - ref) / np.abs(ref)) < 1e-13, (n, scale, sign, powers)
+        m = np.arange(n) - 0.5 * (n - 1)
+        terms = np.exp(m[:, None] * a[None, :])
+        for j, value in enumerate(got):
+            ref = np.sum(m[:, None] ** j * terms, axis=0)
+            # The size of the sum's terms (with 1 + |m|^j: D' vanishes for n = 1).
+            size = np.sum((1.0 + np.abs(m[:, None]) ** j) * np.abs(terms), axis=0)
+            assert np.max(np.abs(np.asarray(value)[0] - ref) / size) < 1e-11, (n, scale, j)
 
 
 def test_dirichlet_tangents_are_the_next_sums():
     """The custom JVP of (D, D', spans): forward and reverse mode against central
-    differences of the sums themselves along a complex direction, on both branches."""
+    differences of the sums themselves along a complex direction, on both branches, with
+    the spans from their own transcendentals and as powers."""
     a0 = jnp.asarray([[0.3 + 0.2j, 1e-3 - 2e-3j, -1.5 + 2.8j, 0.02 + 3.1j]])
     da = jnp.asarray([[0.7 - 0.4j, 0.2 + 0.9j, -0.3 + 0.1j, 1.0 + 0.5j]])
-    for n in (1, 3, 100):
+    for n, powers in itertools.product((1, 3, 100), (False, True)):
         h = 1e-6 / n
-        (d, dd, spans), (td, tdd, tspans) = jax.jvp(
-            lambda a, n=n: _dirichlet(a, (n,)), (a0,), (da,)
-        )
-        plus, minus = _dirichlet(a0 + h * da, (n,)), _dirichlet(a0 - h * da, (n,))
+
+        def sums(a, n=n, powers=powers):
+            return _dirichlet(a, (n,), True, powers)
+
+        (d, dd, spans), (td, tdd, tspans) = jax.jvp(sums, (a0,), (da,))
+        plus, minus = sums(a0 + h * da), sums(a0 - h * da)
         for tangent, p, m in zip((td, tdd, tspans), plus, minus, strict=True):
             fd = (np.asarray(p) - np.asarray(m)) / (2 * h)
             np.testing.assert_allclose(np.asarray(tangent), fd, rtol=1e-6, atol=1e-6 * n**2)
         # Reverse mode is the transpose of the same linear map: <ct, J da> both ways.
-        _, pullback = jax.vjp(lambda a, n=n: _dirichlet(a, (n,)), a0)
+        _, pullback = jax.vjp(sums, a0)
         ct = (jnp.ones_like(a0), 0.5j * jnp.ones_like(a0), (0.25 - 0.1j) * jnp.ones_like(spans))
         (ct_a,) = pullback(ct)
         lhs = np.sum(np.real(np.asarray(ct_a) * np.asarray(da)))

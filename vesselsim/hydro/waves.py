@@ -350,19 +350,45 @@ def _horner(a_small, coefficients):
     return total
 
 
-def _dirichlet_parts(a, counts: tuple[int, ...], live=True):
-    """(D, D', D'', spans) of `_dirichlet`, D'' = Σ_m m² e^(m a) = dD'/da."""
+def _integer_powers(z, counts: tuple[int, ...]) -> Array:
+    """z[r] ** counts[r] for each row r of z (rows, N), by repeated squaring: about
+    2 log2(n) complex products, with a relative rounding error of about n ε."""
+    rows = []
+    for r, count in enumerate(counts):
+        base, result = z[r], None
+        while count:
+            if count & 1:
+                result = base if result is None else result * base
+            count >>= 1
+            if count:
+                base = base * base
+        rows.append(result)
+    return jnp.stack(rows)
+
+
+def _dirichlet_parts(a, counts: tuple[int, ...], live=True, powers=False):
+    """(D, D', D'', spans) of `_dirichlet`, D'' = Σ_m m² e^(m a) = dD'/da. powers: as
+    `_dirichlet`."""
     n = np.array(counts, dtype=float)[:, None]
     turns = jax.lax.stop_gradient(jnp.round(jnp.imag(a) / (2.0 * jnp.pi)))
     a = a - 2j * jnp.pi * turns
     sign = 1.0 - 2.0 * jnp.mod(turns * (n - 1.0), 2.0)
 
     small = (jnp.real(a) ** 2 + jnp.imag(a) ** 2) * n**2 < _TAYLOR_RADIUS**2
-    a_big = jnp.where(small, 1.0 + 0.0j, a)  # n·|1| >= 0.5: the placeholder is never small
-    # Only 1/sinh(a/2) needs the placeholder; sinh, cosh and e^(±z) at z = n a/2 are entire.
-    (sh, shn), (ch, chn), (_, up), (_, down) = _csinh_ccosh(
-        jnp.stack([0.5 * a_big, 0.5 * n * a]), live
-    )
+    if powers:
+        # e^(±n a/2) as the n-th powers of e^(±a/2): one set of transcendentals, not two.
+        sh, ch, up, down = _csinh_ccosh(0.5 * a, live)
+        up, down = _integer_powers(up, counts), _integer_powers(down, counts)
+        shn, chn = 0.5 * (up - down), 0.5 * (up + down)
+        # The closed form is selected away where small; keep its division finite there.
+        sh, ch = jnp.where(small, 1.0 + 0.0j, sh), jnp.where(small, 1.0 + 0.0j, ch)
+    else:
+        a_big = jnp.where(small, 1.0 + 0.0j, a)  # n·|1| >= 0.5: the placeholder is never small
+        # Only 1/sinh(a/2) needs the placeholder; sinh, cosh and e^(±z) at z = n a/2 are
+        # entire.
+        (sh, shn), (ch, chn), (_, up), (_, down) = _csinh_ccosh(
+            jnp.stack([0.5 * a_big, 0.5 * n * a]), live
+        )
     # 1/sh as conj(sh)/|sh|²: one real division instead of XLA's overflow-guarded complex
     # division. Here |a/2| >= 1/(4n) with |Im a/2| <= π/2, where sinh has no zero, so
     # |sh| is bounded away from 0. (|sh|² overflows only for |Re a| > 700, a depth change
@@ -394,8 +420,8 @@ def _dirichlet_parts(a, counts: tuple[int, ...], live=True):
     return d, dd, ddd, jnp.stack([up, down]) * span_sign[None]
 
 
-@ft.partial(jax.custom_jvp, nondiff_argnums=(1,))
-def _dirichlet(a, counts: tuple[int, ...], live=True):
+@ft.partial(jax.custom_jvp, nondiff_argnums=(1, 3))
+def _dirichlet(a, counts: tuple[int, ...], live=True, powers=False):
     """D(a) = Σ_m e^(m a), D'(a) = Σ_m m e^(m a), m = −(n−1)/2 … (n−1)/2, and the spans
     e^(±n a/2), complex a: (D, D', spans) with spans (2, rows, N) = [e^(n a/2), e^(−n a/2)].
 
@@ -420,15 +446,17 @@ def _dirichlet(a, counts: tuple[int, ...], live=True):
     walls take their centre exponents from the bottom's through them, with no
     transcendental of their own (`box_wall_loads`).
 
-    live: as `_computed_once`.
+    live: as `_computed_once`. powers (static): e^(±n a/2) as the n-th powers of e^(±a/2)
+    instead of from transcendentals of their own, for half the transcendentals (the
+    whole box's three rows; a relative rounding error of about n ε).
     """
-    d, dd, _, spans = _dirichlet_parts(a, counts, live)
+    d, dd, _, spans = _dirichlet_parts(a, counts, live, powers)
     return d, dd, spans
 
 
-def _dirichlet_jvp(counts, primals, tangents):
+def _dirichlet_jvp(counts, powers, primals, tangents):
     (a, live), (da, _) = primals, tangents
-    d, dd, ddd, spans = _dirichlet_parts(a, counts, live)
+    d, dd, ddd, spans = _dirichlet_parts(a, counts, live, powers)
     rate = 0.5 * np.array([1.0, -1.0])[:, None, None] * np.array(counts, dtype=float)[:, None]
     return (d, dd, spans), (dd * da, ddd * da, rate * spans * da[None])
 
@@ -698,7 +726,7 @@ def box_wall_loads(
     rotation = jnp.asarray(rotation, dtype=float)
     steps = (box.length / box.n_x, box.beam / box.n_y, box.keel_z / box.n_z)
     rows = jnp.stack([_step_exponents(sea, rotation, i, steps[i]) for i in range(3)])
-    d, dd, (up, down) = _dirichlet(rows, (box.n_x, box.n_y, box.n_z), jnp.isfinite(t))
+    d, dd, (up, down) = _dirichlet(rows, (box.n_x, box.n_y, box.n_z), jnp.isfinite(t), True)
     planes = box.planes()
     bottom = _centre_exponent(sea, t, position, rotation, planes[0][0])
     # From the bottom's centre: up (down) half the box along y to starboard (port), along
