@@ -716,16 +716,18 @@ def box_wall_loads(
     their steps along x (bottom, sides), y (bottom, ends) and z (sides, ends): three
     Dirichlet sums serve all five. Each wall's centre lies half the box (n/2 steps) along
     one or two of those axes from the bottom's centre, so its e^(−k d_c + iχ_c) is the
-    bottom's times the spans e^(±n a/2) that the sums already hold: one set of
-    transcendentals for the whole box. The diffraction term weighs each panel by its share
-    of the whole wetted area. Each row is [force (3) N, torque about the body origin (3)
-    N·m], body frame. Other arguments as `wave_excitation_mesh`.
+    bottom's times the spans e^(±n a/2) that the sums already hold, here the n-th powers
+    of e^(±a/2) (`_dirichlet`'s `powers`): one set of transcendentals, on the three rows'
+    half steps and the bottom's centre, for the whole box. The diffraction term weighs
+    each panel by its share of the whole wetted area. Each row is [force (3) N, torque
+    about the body origin (3) N·m], body frame. Other arguments as `wave_excitation_mesh`.
     """
     _check_pose(position, rotation, added_mass_diag, diffraction)
     position = jnp.asarray(position, dtype=float)
     rotation = jnp.asarray(rotation, dtype=float)
     steps = (box.length / box.n_x, box.beam / box.n_y, box.keel_z / box.n_z)
     rows = jnp.stack([_step_exponents(sea, rotation, i, steps[i]) for i in range(3)])
+    # powers=True (positional: custom_jvp's static arguments are not keywords).
     d, dd, (up, down) = _dirichlet(rows, (box.n_x, box.n_y, box.n_z), jnp.isfinite(t), True)
     planes = box.planes()
     bottom = _centre_exponent(sea, t, position, rotation, planes[0][0])
@@ -751,7 +753,7 @@ def box_wall_loads(
         )
         return jnp.concatenate([force, torque])
 
-    # One batched evaluation for the five walls: a fifth of the operations of five.
+    # One batched evaluation for the five walls rather than five of one.
     return jax.vmap(one_wall)(sums, stacked)
 
 
