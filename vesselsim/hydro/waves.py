@@ -381,7 +381,7 @@ def _dirichlet_parts(a, counts: tuple[int, ...], live=True, powers=False):
         up, down = _integer_powers(up, counts), _integer_powers(down, counts)
         shn, chn = 0.5 * (up - down), 0.5 * (up + down)
         # The closed form is selected away where small; keep its division finite there.
-        sh, ch = jnp.where(small, 1.0 + 0.0j, sh), jnp.where(small, 1.0 + 0.0j, ch)
+        sh = jnp.where(small, 1.0 + 0.0j, sh)
     else:
         a_big = jnp.where(small, 1.0 + 0.0j, a)  # n·|1| >= 0.5: the placeholder is never small
         # Only 1/sinh(a/2) needs the placeholder; sinh, cosh and e^(±z) at z = n a/2 are
