@@ -1,10 +1,10 @@
-"""Batched Monte Carlo of a lift in many sea states, and its operability table.
+"""Monte Carlo of a lift in many sea states on a Dask cluster, and its operability table.
 
 Every member is the loaded reference vessel (full model: vessel, waves, DP, crane drives,
 the lumped wire and the submerged payload) keeping station at the case study's start pose
 in one sea state. Sea states are the grid seeds × Hs × Tp × wave direction relative to
-the heading. Members run as one `vmap` of one IMEX solve per chunk of `chunk` members.
-Statistics are taken after a `settle` time, while the start transient dies out:
+the heading. Statistics are taken after a `settle` time, while the start transient dies
+out:
 
 - roll: max |φ| [deg] (static heel from the load included);
 - top tension: max and 95th percentile [kN];
@@ -15,35 +15,36 @@ A sea state (Hs, Tp, direction) is **operable** when every seed stays inside the
 (max roll, max tension, max footprint): a lift goes ahead only if it is safe in all the
 wave trains sampled for that weather.
 
+How it runs: each member is a Dask task (`tuning.members.solve_members`) on a local
+cluster of one single-threaded worker per CPU (`tuning.cluster`), or on the cluster of
+`--scheduler`. A worker compiles the solve once and reuses it for every member it runs.
+`--chunk N` makes a task a `vmap` of N members in lockstep instead (for accelerators; on
+CPU an adaptive solve in a vmap takes the smallest step of any member). Each member is
+written to the output folder the moment it finishes (`tuning.study_store`), so an
+interrupted study goes on with `--resume`; a member that fails is flagged with its reason
+and the others go on; a killed worker's members are run again by Dask.
+
 Run: python -m tuning.monte_carlo --out results/monte-carlo  (--help for the grid)
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import itertools
 import json
 import pathlib
+import shutil
 import sys
 import time
 from dataclasses import dataclass
 
-import diffrax
-import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from vesselsim.control.crane import default_crane_controller
-from vesselsim.reference import (
-    WETTED,
-    default_dp_controller,
-    reference_environment,
-    reference_model,
-    reference_wire,
-)
-from vesselsim.simulate import canonical, default_solver, solve_closed_loop
-from vesselsim.system import initial_closed_loop_state
+from vesselsim.cli import enable_compilation_cache
+from vesselsim.reference import PAYLOAD_MASS, WETTED
 from vesselsim.user_input import (
     ArgumentParser,
     check_replaceable,
@@ -53,33 +54,39 @@ from vesselsim.user_input import (
     run_command,
     written_files,
 )
-from vesselsim.wire import PayloadParams
 
+from .cluster import (
+    add_cluster_arguments,
+    cluster_client,
+    scheduler_argument,
+    worker_count,
+    workers_argument,
+)
+from .members import GRID_COLUMNS, STATS, StudyConfig, solve_members
 from .scenarios import (
     HORIZON_MAX,
+    PAYLOAD_MASS_MAX,
     add_payload_argument,
-    payload_argument,
     seeds_argument,
 )
+from .study_store import MEMBERS_FOLDER, STUDY_FILE, MemberStore
 
 # The options' ranges: generous for real use, they refuse what no lift or run could be.
 HS_RANGE = (0.0, 20.0)  # m: significant wave height
 TP_RANGE = (2.0, 30.0)  # s: peak period
 RELATIVE_MAX = 360.0  # deg: wave direction relative to the bow, either sense
-CHUNK_MAX = 4096  # members per batched solve
+CHUNK_MAX = 4096  # members per task (one vmapped solve)
 MEMBERS_MAX = 100_000  # sea states (seeds x Hs x Tp x directions) in one run
 ROLL_LIMIT_MAX = 90.0  # deg
 TENSION_LIMIT_MAX = 1e5  # kN
 FOOTPRINT_LIMIT_MAX = 1e3  # m
 
-STATS = {
-    "max_roll_deg": "max |roll| [deg]",
-    "max_tension_kn": "max top tension [kN]",
-    "p95_tension_kn": "95th percentile top tension [kN]",
-    "max_footprint_m": "max horizontal distance to the set-point [m]",
-    "p95_footprint_m": "95th percentile horizontal distance to the set-point [m]",
-    "energy_kwh": "thruster energy over the window [kWh]",
-}
+DT = 0.5  # s: the save step of the statistics
+RTOL = 1e-4  # the solver's tolerance (relative and absolute)
+#: The members' results and how they ran, in members.csv after the grid columns.
+MEMBER_COLUMNS = (*GRID_COLUMNS, *STATS, "steps", "ok", "reason")
+# Unflagged members of earlier outputs lack these; a hand-made table may too.
+_DEFAULTS = {"steps": 0, "reason": ""}
 
 
 @dataclass(frozen=True)
@@ -113,187 +120,182 @@ def sea_grid(seeds=(0, 1), hs=(1.0, 2.0), tp=(6.0, 8.0, 10.0), relative_deg=(0.0
     return {"seed": cols[0].astype(int), "hs": cols[1], "tp": cols[2], "relative_deg": cols[3]}
 
 
-def _setup(payload: PayloadParams | None = None, wetted: str = "bottom"):
-    """The loaded case of the case study with `payload` (default: the reference 100 t),
-    the waves on the `wetted` surface (`vesselsim.reference.WETTED`)."""
-    model = reference_model(wire=reference_wire(payload=payload), wetted=wetted)
-    ctrl = default_dp_controller()
-    q0 = initial_closed_loop_state(
-        reference_model(wire=reference_wire(attached=0.0, payload=payload), wetted=wetted), ctrl
-    ).q
-    crane = default_crane_controller(model.multibody, q0[6:])
-    state0 = initial_closed_loop_state(model, ctrl, None, crane)
-    return model, ctrl, crane, state0
+def _members(grid, indices) -> list[dict]:
+    return [{"index": int(i), **{c: grid[c][i].item() for c in GRID_COLUMNS}} for i in indices]
 
 
-def _environments(grid, heading_rad):
-    envs = [
-        reference_environment(int(s), h, t, float(np.rad2deg(heading_rad)) + r)
-        for s, h, t, r in zip(
-            grid["seed"], grid["hs"], grid["tp"], grid["relative_deg"], strict=True
-        )
-    ]
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *envs)
-
-
-@eqx.filter_jit
-def _batch_stats(model, envs, ctrl, state0, crane, ts, settle, solver, rtol):
-    """Window statistics (see STATS) of each member, and its ok flag, all (B,)."""
-
-    def one(env):
-        run = solve_closed_loop(
-            model, env, ctrl, state0, ts, crane, solver=solver, rtol=rtol, atol=rtol
-        )
-        keep = ts >= settle
-        roll = jnp.rad2deg(jnp.abs(run.state.q[:, 3]))
-        tension = run.signals.tension[:, 0] / 1e3
-        offset = run.state.q[:, 0:2] - ctrl.start[None, 0:2]
-        footprint = jnp.sqrt(jnp.sum(offset**2, axis=1))
-        # Percentiles over the window: move the samples before `settle` to -inf.
-        low = jnp.where(keep, 0.0, -jnp.inf)
-        i0 = jnp.argmax(keep)  # the first sample of the window
-        stats = {
-            "max_roll_deg": jnp.max(jnp.where(keep, roll, 0.0)),
-            "max_tension_kn": jnp.max(jnp.where(keep, tension, 0.0)),
-            "p95_tension_kn": _window_percentile(tension + low, keep, 95.0),
-            "max_footprint_m": jnp.max(jnp.where(keep, footprint, 0.0)),
-            "p95_footprint_m": _window_percentile(footprint + low, keep, 95.0),
-            "energy_kwh": (run.state.energy[-1] - run.state.energy[i0]) / 3.6e6,
-        }
-        ok = (run.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(run.state.q))
-        return stats, ok, run.num_steps
-
-    return jax.vmap(one)(envs)
-
-
-def _window_percentile(x, keep, p):
-    """p-th percentile of x over the samples where keep (the others are -inf)."""
-    n = jnp.sum(keep)
-    ordered = jnp.sort(x)
-    # The window's samples sit at the end of the sorted array.
-    start = x.shape[0] - n
-    pos = start + (p / 100.0) * (n - 1)
-    lo = jnp.floor(pos).astype(int)
-    hi = jnp.minimum(lo + 1, x.shape[0] - 1)
-    frac = pos - lo
-    return ordered[lo] * (1.0 - frac) + ordered[hi] * frac
+def _chunks(indices, size):
+    return [indices[k : k + size] for k in range(0, len(indices), size)]
 
 
 def run_monte_carlo(
     grid,
     horizon: float = 300.0,
     settle: float = 100.0,
-    dt: float = 0.5,
+    dt: float = DT,
     chunk: int = 64,
-    rtol: float = 1e-4,
+    rtol: float = RTOL,
     progress: bool = True,
-    payload: PayloadParams | None = None,
+    payload_mass: float = PAYLOAD_MASS,
     wetted: str = "bottom",
 ):
-    """Simulate every member of `grid` (from `sea_grid`) in vmap chunks of `chunk`, with
-    `payload` on the wire (default: `reference_payload()`, 100 t) and the waves on the
-    `wetted` surface ("bottom", the paper's, or "hull", the whole wetted box).
+    """Simulate every member of `grid` (from `sea_grid`) in this process, in vmap chunks of
+    `chunk` (at most the grid's size), with a payload of `payload_mass` [kg] on the wire
+    and the waves on the `wetted` surface ("bottom", the paper's, or "hull", the whole
+    wetted box). `run_study` runs the same members on a cluster.
 
-    Returns (stats, info): stats a dict of (B,) arrays (STATS, plus the grid columns and
-    "ok"), info the timings: wall and compile time [s], aggregate and single-run
-    real-time factors, steps.
+    Returns (stats, info) as `run_study`'s.
     """
-    size = len(grid["seed"])
-    if not horizon > settle >= 0:
-        raise ValueError(f"need horizon > settle >= 0 s, got horizon {horizon}, settle {settle}")
-    if not (isinstance(chunk, int) and chunk >= 1):
-        raise ValueError(f"chunk must be an integer >= 1, got {chunk!r}")
-    if wetted not in WETTED:
-        raise ValueError(f"wetted must be one of {list(WETTED)}, got {wetted!r}")
-    model, ctrl, crane, state0 = _setup(payload, wetted)
-    heading = float(ctrl.start[2])
-    solver = default_solver(model, rtol)
-    ts = jnp.arange(0.0, horizon + dt / 2, dt)
-    chunk = min(chunk, size)
-    args = canonical((model, ctrl, state0, crane))
-    pieces, steps, times = [], [], []
-    compile_s = 0.0
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=size, unit="sea state", desc="monte carlo")
+    chunk = min(chunk, len(grid["seed"]))
+    config = StudyConfig(horizon, settle, dt, rtol, float(payload_mass), wetted, chunk)
+    bar = _progress(len(grid["seed"]), progress)
+    records = []
     start = time.perf_counter()
-    for first in range(0, size, chunk):
-        part = {k: v[first : first + chunk] for k, v in grid.items()}
-        n = len(part["seed"])
-        if n < chunk:  # pad the last chunk to the compiled size
-            part = {k: np.concatenate([v, np.repeat(v[-1:], chunk - n)]) for k, v in part.items()}
-        envs = _environments(part, heading)
-        tick = time.perf_counter()
-        compiled_before = _compile_seconds[0]
-        m, c, s0, cr = args
-        stats, ok, nsteps = jax.block_until_ready(
-            _batch_stats(m, envs, c, s0, cr, ts, settle, solver, rtol)
-        )
-        times.append(time.perf_counter() - tick)
-        compile_s += _compile_seconds[0] - compiled_before
-        stats = {k: np.asarray(v)[:n] for k, v in stats.items()}
-        stats["ok"] = np.asarray(ok)[:n]
-        pieces.append(stats)
-        steps.append(np.asarray(nsteps)[:n])
+    for part in _chunks(list(range(len(grid["seed"]))), chunk):
+        records += solve_members(config, _members(grid, part))
         if bar is not None:
-            bar.update(n)
+            bar.update(len(part))
+    wall = time.perf_counter() - start
     if bar is not None:
         bar.close()
-    wall = time.perf_counter() - start
-    out = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
-    out.update({k: np.asarray(v) for k, v in grid.items()})
-    info = {
-        "wall_time_s": wall,
-        "solve_time_s": float(np.sum(times)),
-        "compile_time_s": compile_s,  # JAX tracing and compiling inside the solve calls
-        "chunk": chunk,
-        "members": size,
-        "horizon_s": horizon,
-        "wetted": wetted,
-    }
-    info["steps_max"] = int(np.max(np.concatenate(steps)))
-    return out, info
+    return _tables(grid, config, {r["index"]: r for r in records}, set(), wall, workers=1)
 
 
-_COMPILE_EVENTS = (
-    "/jax/core/compile/jaxpr_trace_duration",
-    "/jax/core/compile/jaxpr_to_mlir_module_duration",
-    "/jax/core/compile/backend_compile_duration",
-)
-_compile_seconds = [0.0]
+def _progress(total, show):
+    if not show:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="member", desc="monte carlo")
 
 
-def _count_compile(event, duration, **_):
-    if event in _COMPILE_EVENTS:
-        _compile_seconds[0] += duration
-
-
-jax.monitoring.register_event_duration_secs_listener(_count_compile)
-
-
-def measure_real_time_factors(
+def run_study(
+    client,
     grid,
-    horizon=300.0,
-    settle=100.0,
-    chunk=64,
-    rtol=1e-4,
-    payload: PayloadParams | None = None,
-    wetted: str = "bottom",
+    config: StudyConfig,
+    store: MemberStore | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    on_record=None,
 ):
-    """One member alone, then the whole grid in chunks; returns (stats, info) with the
-    single-run and aggregate real-time factors (simulated s per wall s, compile time
-    excluded) and the compile time [s], read from JAX's tracing and compile events."""
-    one = {k: v[:1] for k, v in grid.items()}
-    options = dict(rtol=rtol, payload=payload, wetted=wetted)
-    _, single = run_monte_carlo(one, horizon, settle, chunk=1, progress=False, **options)
-    stats, info = run_monte_carlo(grid, horizon, settle, chunk=chunk, **options)
-    run = info["solve_time_s"] - info["compile_time_s"]
-    single_run = single["solve_time_s"] - single["compile_time_s"]
-    info["single_run_real_time_factor"] = horizon / single_run
-    info["aggregate_real_time_factor"] = len(grid["seed"]) * horizon / run
-    info["single_run_compile_time_s"] = single["compile_time_s"]
+    """Every member of `grid` as Dask tasks on `client`'s cluster, `config.chunk` members
+    a task; each finished member goes to `store` at once (if given). resume: members that
+    `store` already holds are read, not computed (the caller has checked the study with
+    `MemberStore.check_resumable`); else the store starts afresh.
+
+    A task whose worker died is run again by Dask (up to its allowed failures); a task
+    lost for good flags its members (ok False, reason "lost: ...") and gets no file, so a
+    resume computes them. on_record(record): called with each member's record as it
+    arrives (after it is stored). Returns (stats, info): stats a dict of (B,) arrays (the
+    grid columns, STATS, steps, ok, reason) in grid order; info the run's figures
+    (`_tables`).
+    """
+    from distributed import as_completed
+
+    done = {}
+    if store is not None:
+        done = store.finished(grid) if resume else {}
+        if not resume:
+            store.start(grid, config)
+    resumed = set(done)
+    todo = [i for i in range(len(grid["seed"])) if i not in done]
+    workers = worker_count(client)
+    bar = _progress(len(todo), progress)
+    start = time.perf_counter()
+    futures = {
+        client.submit(solve_members, config, _members(grid, part), pure=False, retries=2): part
+        for part in _chunks(todo, config.chunk)
+    }
+    for future in as_completed(futures):
+        part = futures.pop(future)
+        try:
+            records = future.result()
+        except Exception as err:  # noqa: BLE001 - lost to the cluster: flag, don't store
+            records = [
+                {
+                    **m,
+                    **{k: float("nan") for k in STATS},
+                    "steps": 0,
+                    "ok": False,
+                    "reason": f"lost: {type(err).__name__}: {err}",
+                    "wall_s": 0.0,
+                    "compile_s": 0.0,
+                    "pid": -1,
+                    "backend": "",
+                }
+                for m in _members(grid, part)
+            ]
+        else:
+            if store is not None:
+                for record in records:
+                    store.write(record)
+        for record in records:
+            done[record["index"]] = record
+            if on_record is not None:
+                on_record(record)
+        if bar is not None:
+            bar.update(len(part))
+    wall = time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    return _tables(grid, config, done, resumed, wall, workers)
+
+
+def _tables(grid, config: StudyConfig, records: dict, resumed: set, wall: float, workers: int):
+    """(stats, info) of the study's records: stats as in `run_study`; info its figures:
+
+    - wall_time_s: from the first task's submission to the last result [s];
+    - compile_time_s: the longest any one process spent in JAX's compiler (the workers
+      compile side by side, so this is what compiling adds to the wall time) [s];
+    - aggregate_real_time_factor: simulated seconds of the members computed now over
+      (wall_time_s − compile_time_s);
+    - member_real_time_factor_median: a member's horizon over its own solve time,
+      compile excluded, the median over the members computed now;
+    - members, computed, resumed, failed, workers, chunk, the study's configuration,
+      steps_max, and the JAX version and backend.
+    """
+    ordered = [records[i] for i in range(len(grid["seed"]))]
+    stats = {c: np.asarray(grid[c]) for c in GRID_COLUMNS}
+    for k in (*STATS, "steps"):
+        stats[k] = np.asarray([r[k] for r in ordered])
+    stats["ok"] = np.asarray([bool(r["ok"]) for r in ordered])
+    stats["reason"] = np.asarray([r["reason"] for r in ordered], dtype=object)
+    stats["wall_s"] = np.asarray([r["wall_s"] for r in ordered])
+    stats["compile_s"] = np.asarray([r["compile_s"] for r in ordered])
+    computed = [r for i, r in enumerate(ordered) if i not in resumed]
+    per_process = {}
+    for r in computed:
+        per_process[r["pid"]] = per_process.get(r["pid"], 0.0) + r["compile_s"]
+    compile_s = max(per_process.values(), default=0.0)
+    stepping = wall - compile_s
+    solve = [
+        config.horizon / (r["wall_s"] - r["compile_s"])
+        for r in computed
+        if r["ok"] and r["wall_s"] > r["compile_s"]
+    ]
+    info = {
+        "workers": workers,
+        "wall_time_s": wall,
+        "compile_time_s": compile_s,
+        "aggregate_real_time_factor": (
+            len(computed) * config.horizon / stepping if computed and stepping > 0 else None
+        ),
+        "member_real_time_factor_median": float(np.median(solve)) if solve else None,
+        "members": len(ordered),
+        "computed": len(computed),
+        "resumed": len(resumed),
+        "failed": int(np.sum(~stats["ok"])),
+        "chunk": config.chunk,
+        "horizon_s": config.horizon,
+        "settle_s": config.settle,
+        "save_step_s": config.dt,
+        "rtol": config.rtol,
+        "payload_mass_kg": config.payload_mass,
+        "wetted": config.wetted,
+        "steps_max": int(np.max(stats["steps"])) if len(ordered) else 0,
+        "jax": jax.__version__,
+        "backend": ",".join(sorted({r["backend"] for r in computed if r["backend"]})) or "-",
+    }
     return stats, info
 
 
@@ -403,42 +405,78 @@ def figure_operability(rows, limits: Limits):
 
 
 def write_results(stats, info, rows, limits: Limits, out) -> list[pathlib.Path]:
-    """members.csv (one row per sea state and seed), operability.csv, summary.json and
-    operability.png in `out`."""
+    """members.csv and members.nc (one row per member: its sea state, statistics, steps,
+    ok and reason), operability.csv, summary.json (info's figures at the top level, the
+    limits and the units) and operability.png in `out`."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    columns = ["seed", "hs", "tp", "relative_deg", *STATS, "ok"]
-    units = {"seed": "", "hs": "m", "tp": "s", "relative_deg": "deg", "ok": ""}
-    header = ",".join(f"{c}" for c in columns)
-    lines = [header] + [
-        ",".join(str(np.asarray(stats[c])[i].item()) for c in columns)
-        for i in range(len(stats["seed"]))
-    ]
+    n = len(stats["seed"])
+    columns = {c: stats.get(c, np.full(n, _DEFAULTS.get(c))) for c in MEMBER_COLUMNS}
     paths = [
         out / "members.csv",
+        out / "members.nc",
         out / "operability.csv",
         out / "summary.json",
         out / "operability.png",
     ]
-    paths[0].write_text("\n".join(lines) + "\n")
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(MEMBER_COLUMNS)
+    # repr of each float (str of a Python float): the file holds every bit of it.
+    writer.writerows([_cell(columns[c][i]) for c in MEMBER_COLUMNS] for i in range(n))
+    paths[0].write_text(text.getvalue())
+    members_dataset(stats, info).to_netcdf(paths[1], engine="h5netcdf")
     op_cols = list(rows[0])
-    paths[1].write_text(
+    paths[2].write_text(
         "\n".join([",".join(op_cols)] + [",".join(str(r[c]) for c in op_cols) for r in rows]) + "\n"
     )
-    paths[2].write_text(
-        json.dumps({"info": info, "limits": vars(limits), "units": {**units, **STATS}}, indent=2)
-        + "\n"
+    units = {"seed": "", "hs": "m", "tp": "s", "relative_deg": "deg", "ok": ""}
+    paths[3].write_text(
+        json.dumps({**info, "limits": vars(limits), "units": {**units, **STATS}}, indent=2) + "\n"
     )
     fig = figure_operability(rows, limits)
-    fig.savefig(paths[3], dpi=110)
+    fig.savefig(paths[4], dpi=110)
     return paths
+
+
+def _cell(value) -> str:
+    """A table cell: a number as the repr of its Python value, which holds every bit."""
+    return value if isinstance(value, str) else str(np.asarray(value).item())
+
+
+def members_dataset(stats, info):
+    """The members as an xarray Dataset along dimension `member`: the grid as
+    coordinates, STATS, steps, ok, reason and (where known) each member's wall and
+    compile seconds, with units; info's numbers as attributes."""
+    import xarray as xr
+
+    n = len(stats["seed"])
+    units = {"hs": "m", "tp": "s", "relative_deg": "deg", "wall_s": "s", "compile_s": "s"}
+    units.update({k: STATS[k].rsplit("[", 1)[1].rstrip("]") for k in STATS})
+    coords = {c: ("member", np.asarray(stats[c])) for c in GRID_COLUMNS}
+    data = {}
+    for name in (*STATS, "steps", "ok", "wall_s", "compile_s"):
+        if name in stats:
+            data[name] = ("member", np.asarray(stats[name]))
+    data["reason"] = ("member", np.asarray(stats.get("reason", [""] * n), dtype=str))
+    ds = xr.Dataset(data, coords={"member": np.arange(n), **coords})
+    for name, unit in units.items():
+        if name in ds:
+            ds[name].attrs["units"] = unit
+    for name, text in STATS.items():
+        if name in ds:
+            ds[name].attrs["long_name"] = text
+    ds.attrs.update(
+        {k: v for k, v in info.items() if isinstance(v, (int, float, str)) and v is not None}
+    )
+    return ds
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(
         prog="python -m tuning.monte_carlo",
-        description="Batched Monte Carlo of the loaded lift over sea states, with the "
-        "operability table and heat-map.",
+        description="Monte Carlo of the loaded lift over sea states on a Dask cluster (a "
+        "local one by default), with the operability table and heat-map.",
     )
     parser.add_argument(
         "--seeds", type=int, nargs="+", default=[0, 1, 2, 3], help="sea-state seeds, distinct"
@@ -477,8 +515,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="start transient left out of the statistics [s], >= 0 and < --horizon",
     )
     parser.add_argument(
-        "--chunk", type=int, default=64, help=f"members per batched solve, in [1, {CHUNK_MAX}]"
+        "--chunk",
+        type=int,
+        default=1,
+        help=f"members per task, solved as one vmap in lockstep, in [1, {CHUNK_MAX}] (default 1: "
+        "on CPU a vmapped adaptive solve takes the smallest step of any member)",
     )
+    add_cluster_arguments(parser)
     add_payload_argument(parser)
     parser.add_argument(
         "--wetted",
@@ -505,7 +548,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--out",
         default="results/monte-carlo",
-        help="output folder: new, empty, or one an earlier run wrote (its files are replaced)",
+        help="output folder: new, empty, or one an earlier run wrote (its files are replaced); "
+        "each member is written to its members/ folder as it finishes",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on with the interrupted study in --out: compute only the members it lacks "
+        "(the grid and settings must be the same)",
     )
     return parser
 
@@ -531,7 +581,13 @@ def main(argv=None) -> int:
     horizon = number("--horizon", args.horizon, low=0.0, low_open=True, high=HORIZON_MAX, unit="s")
     settle = number("--settle", args.settle, low=0.0, high=horizon, high_open=True, unit="s")
     chunk = integer("--chunk", args.chunk, low=1, high=CHUNK_MAX)
-    payload = payload_argument(args)
+    payload_mass = number(
+        "--payload-mass", args.payload_mass, low=0.0, high=PAYLOAD_MASS_MAX, unit="kg"
+    )
+    workers = None if args.workers is None else workers_argument("--workers", args.workers)
+    scheduler = (
+        None if args.scheduler is None else scheduler_argument("--scheduler", args.scheduler)
+    )
     limits = Limits(
         number(
             "--max-roll", args.max_roll, low=0.0, low_open=True, high=ROLL_LIMIT_MAX, unit="deg"
@@ -555,31 +611,43 @@ def main(argv=None) -> int:
     )
     out = check_replaceable("--out", args.out)
     grid = sea_grid(seeds, hs, tp, relative)
-    print(
-        f"monte carlo: {len(grid['seed'])} sea states x {horizon:g} s, "
-        f"chunks of {min(chunk, len(grid['seed']))}, waves on the {args.wetted}"
-    )
-    stats, info = measure_real_time_factors(
-        grid, horizon, settle, chunk, payload=payload, wetted=args.wetted
-    )
+    config = StudyConfig(horizon, settle, DT, RTOL, payload_mass, args.wetted, chunk)
+    store = MemberStore(out)
+    if args.resume:
+        store.check_resumable("--resume", grid, config)
+    with cluster_client(workers, scheduler, enable_compilation_cache()) as client:
+        where = scheduler or "a local cluster"
+        print(
+            f"monte carlo: {len(grid['seed'])} sea states x {horizon:g} s on {where} of "
+            f"{worker_count(client)} workers, {chunk} member{'s' if chunk > 1 else ''} a "
+            f"task, waves on the {args.wetted}"
+        )
+        stats, info = run_study(client, grid, config, store, resume=args.resume)
     rows = operability(stats, limits)
     print(format_operability(rows, limits))
+    rate = info["aggregate_real_time_factor"]
     print(
-        f"aggregate real-time factor {info['aggregate_real_time_factor']:.1f} "
-        f"({info['members']} members in one batch of {info['chunk']}), single run "
-        f"{info['single_run_real_time_factor']:.1f}; compile {info['compile_time_s']:.0f} s; "
-        f"jax {jax.__version__} on {jax.default_backend()}"
+        f"aggregate real-time factor {'-' if rate is None else f'{rate:.1f}'} "
+        f"({info['computed']} members computed, {info['resumed']} resumed, on "
+        f"{info['workers']} workers); wall {info['wall_time_s']:.1f} s, compile "
+        f"{info['compile_time_s']:.1f} s; jax {info['jax']} on {info['backend']}"
     )
-    failed = int(np.sum(~stats["ok"]))
-    if failed:
+    if info["failed"]:
+        reasons = sorted(set(stats["reason"][~stats["ok"]]))
         print(
-            f"monte carlo: {failed} members failed to solve; their sea states count as "
-            "not operable",
+            f"monte carlo: {info['failed']} members failed ({'; '.join(reasons)}); their sea "
+            "states count as not operable",
             file=sys.stderr,
         )
     with replaced_folder("--out", out) as tmp:
         write_results(stats, info, rows, limits, tmp)
-    print(f"wrote {', '.join(str(out / name) for name in written_files(out))}")
+        # The member files stay with the results: a later --resume reads them.
+        shutil.copy2(out / STUDY_FILE, tmp / STUDY_FILE)
+        shutil.copytree(out / MEMBERS_FOLDER, tmp / MEMBERS_FOLDER, dirs_exist_ok=True)
+    names = written_files(out)
+    files = [str(out / n) for n in names if not n.startswith(f"{MEMBERS_FOLDER}/")]
+    count = len(names) - len(files)
+    print(f"wrote {', '.join(files)}; {count} member files in {out / MEMBERS_FOLDER}")
     return 0
 
 

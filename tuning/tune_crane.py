@@ -49,6 +49,7 @@ from vesselsim.control.design import (
 )
 from vesselsim.hydro import Environment
 from vesselsim.reference import (
+    PAYLOAD_MASS,
     default_dp_controller,
     reference_environment,
     reference_model,
@@ -59,7 +60,9 @@ from vesselsim.system import ClosedLoopState, DPController, VesselModel, initial
 from vesselsim.user_input import ArgumentParser, input_file, number, output_file, run_command
 from vesselsim.wire import PayloadParams
 
+from .cluster import add_cluster_arguments, cluster_arguments, optional_cluster
 from .design import logit
+from .distributed_cost import CraneMember, MemberGradients
 from .scenarios import (
     ITERATIONS_MAX,
     LEARNING_RATE_MAX,
@@ -220,20 +223,28 @@ def tune(
     progress: bool = True,
     dt: float = DEFAULT_DT,
     payload: PayloadParams | None = None,
+    client=None,
 ) -> TuningResult:
     """Adam on θ over the loaded crane move for `seeds`, `payload` on the wire (default:
-    the reference 100 t); returns the best design seen."""
+    the reference 100 t); returns the best design seen. client: a Dask client; each
+    seed's value and gradient is then a task on its cluster, summed in seed order
+    (`tuning.distributed_cost.MemberGradients`)."""
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
     if not learning_rate > 0:
         raise ValueError(f"learning_rate must be > 0, got {learning_rate}")
-    batch = make_crane_batch(seeds, horizon, payload=payload)
     initial = default_crane_design() if initial is None else initial
+    if client is not None:
+        mass = float(PAYLOAD_MASS if payload is None else payload.mass)
+        members = [CraneMember(int(s), float(horizon), float(dt), mass, weights) for s in seeds]
+        value_and_grad = MemberGradients(client, members)
+    else:
+        batch = make_crane_batch(seeds, horizon, payload=payload)
 
-    def loss(theta):
-        return batch_cost(from_params(theta), batch, weights, dt)
+        def loss(theta):
+            return batch_cost(from_params(theta), batch, weights, dt)
 
-    value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
+        value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
     theta, history, rejected = descend(
         value_and_grad, to_params(initial), iterations, learning_rate, progress, "crane"
     )
@@ -284,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="gains file to write (checked before the tuning starts)",
     )
     parser.add_argument("--initial", default=None, metavar="FILE", help="start from these gains")
+    add_cluster_arguments(parser)
     return parser
 
 
@@ -291,6 +303,7 @@ def main(argv=None) -> int:
     """The command line; every argument is checked before a model is built (ValueError
     naming the option), a failed solve is a `SimulationError`."""
     args = build_parser().parse_args(argv)
+    workers, scheduler = cluster_arguments(args)
     seeds, heldout, horizon = tuning_arguments(args)
     payload = payload_argument(args)
     iterations, learning_rate = iterations_arguments(args)
@@ -306,15 +319,17 @@ def main(argv=None) -> int:
             raise ValueError(
                 message if message.startswith("--initial") else f"--initial: {err}"
             ) from None
-    result = tune(
-        seeds,
-        horizon,
-        iterations,
-        learning_rate,
-        initial=initial,
-        dt=dt,
-        payload=payload,
-    )
+    with optional_cluster(workers, scheduler, "tune_crane") as client:
+        result = tune(
+            seeds,
+            horizon,
+            iterations,
+            learning_rate,
+            initial=initial,
+            dt=dt,
+            payload=payload,
+            client=client,
+        )
     if not result.history:
         raise SimulationError(
             "no step had a finite cost and a closed loop that solved; "

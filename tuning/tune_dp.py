@@ -24,13 +24,15 @@ import numpy as np
 import optax
 
 from vesselsim.control.design import Design, default_design, load_gains, save_gains
-from vesselsim.reference import reference_wire
+from vesselsim.reference import PAYLOAD_MASS, reference_wire
 from vesselsim.simulate import SimulationError
 from vesselsim.user_input import ArgumentParser, input_file, number, output_file, run_command
 from vesselsim.wire import PayloadParams
 
+from .cluster import add_cluster_arguments, cluster_arguments, optional_cluster
 from .cost import DEFAULT_DT, CostWeights, batch_cost
 from .design import from_params, to_params
+from .distributed_cost import DPMember, MemberGradients
 from .scenarios import (
     CASES,
     ITERATIONS_MAX,
@@ -80,6 +82,7 @@ def tune(
     dt: float = DEFAULT_DT,
     batch=None,
     payload: PayloadParams | None = None,
+    client=None,
 ) -> TuningResult:
     """Adam on θ over the batch of `mode` × `seeds`; returns the best design seen.
 
@@ -87,6 +90,9 @@ def tune(
     iterations >= 1; learning_rate > 0 (in θ, i.e. relative change of a gain per step);
     dt: the fixed solver step [s]. batch: a prepared `make_batch(...)` (overrides mode,
     seeds and horizon). payload: the load of the "loaded" members (default: 100 t).
+    client: a Dask client; each member's value and gradient is then a task on its
+    cluster (`tuning.distributed_cost.MemberGradients`), summed in member order, and
+    the result does not depend on the number of workers.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
@@ -94,18 +100,35 @@ def tune(
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
     if not learning_rate > 0:
         raise ValueError(f"learning_rate must be > 0, got {learning_rate}")
-    if batch is None:
-        batch = make_batch(MODES[mode], seeds, horizon, wire=reference_wire(payload=payload))
     initial = default_design() if initial is None else initial
+    if client is not None:
+        if batch is not None:
+            raise ValueError("give a batch or a client, not both: workers build their members")
+        value_and_grad = MemberGradients(
+            client, dp_members(mode, seeds, horizon, dt, weights, payload)
+        )
+    else:
+        if batch is None:
+            batch = make_batch(MODES[mode], seeds, horizon, wire=reference_wire(payload=payload))
 
-    def loss(th):
-        return batch_cost(from_params(th, TP), batch, weights, dt=dt)
+        def loss(th):
+            return batch_cost(from_params(th, TP), batch, weights, dt=dt)
 
-    value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
+        value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
     theta, history, rejected = descend(
         value_and_grad, to_params(initial, TP), iterations, learning_rate, progress, mode
     )
     return TuningResult(from_params(theta, TP), initial, history, rejected)
+
+
+def dp_members(mode, seeds, horizon, dt, weights=DEFAULT_WEIGHTS, payload=None):
+    """The `DPMember`s of `mode` × `seeds` in `make_batch`'s order (case, then seed)."""
+    mass = float(PAYLOAD_MASS if payload is None else payload.mass)
+    return [
+        DPMember(case, int(seed), float(horizon), float(dt), mass, weights)
+        for case in MODES[mode]
+        for seed in seeds
+    ]
 
 
 def descend(value_and_grad, theta, iterations, learning_rate, progress=True, name=""):
@@ -247,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(CASES),
         help="cases for --evaluate (default: those of --mode)",
     )
+    add_cluster_arguments(parser)
     return parser
 
 
@@ -288,6 +312,7 @@ def main(argv=None) -> int:
     """The command line; every argument is checked before a model is built (ValueError
     naming the option), a failed solve is a `SimulationError`."""
     args = build_parser().parse_args(argv)
+    workers, scheduler = cluster_arguments(args)
     seeds, heldout, horizon = tuning_arguments(args, tuning=not args.evaluate)
     payload = payload_argument(args)
     if args.dt is None:
@@ -295,6 +320,8 @@ def main(argv=None) -> int:
     else:
         dt = number("--dt", args.dt, low=0.0, low_open=True, high=DT_MAX, unit="s")
     if args.evaluate:
+        if workers is not None or scheduler is not None:
+            raise ValueError("--workers and --scheduler apply to the tuning; --evaluate runs here")
         cases = args.cases or MODES[args.mode]
         if args.dt is None:
             dt = LOADED_DT if "loaded" in cases else DEFAULT_DT
@@ -308,16 +335,18 @@ def main(argv=None) -> int:
     iterations, learning_rate = iterations_arguments(args)
     out = output_file("--out", args.out, ".json")
     initial = _gains("--initial", args.initial) if args.initial else None
-    result = tune(
-        args.mode,
-        seeds,
-        horizon,
-        iterations,
-        learning_rate,
-        initial=initial,
-        dt=dt,
-        payload=payload,
-    )
+    with optional_cluster(workers, scheduler, "tune_dp") as client:
+        result = tune(
+            args.mode,
+            seeds,
+            horizon,
+            iterations,
+            learning_rate,
+            initial=initial,
+            dt=dt,
+            payload=payload,
+            client=client,
+        )
     if not result.history:
         raise SimulationError(
             "no step had a finite cost and a closed loop that solved; "

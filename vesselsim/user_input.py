@@ -286,6 +286,9 @@ RUN_FILES = (
     "report.md",
     "fig*.png",
     "members.csv",
+    "members.nc",
+    "study.json",
+    "members/*.json",
     "operability.csv",
     "operability.png",
 )

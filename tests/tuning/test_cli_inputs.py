@@ -13,7 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from tuning import identify, monte_carlo, scenarios, tune_crane, tune_dp
+from tuning import cluster, identify, monte_carlo, scenarios, tune_crane, tune_dp
+from tuning.members import StudyConfig
+from tuning.study_store import MemberStore
 from tuning.tune_dp import TuningResult
 from vesselsim.control.design import (
     default_crane_design,
@@ -34,10 +36,13 @@ MODULES = {
 EXPENSIVE = {
     "tune_dp": (tune_dp, ["tune", "evaluate", "make_batch"]),
     "tune_crane": (tune_crane, ["tune", "evaluate", "make_crane_batch"]),
-    "monte_carlo": (monte_carlo, ["measure_real_time_factors", "run_monte_carlo", "_setup"]),
+    "monte_carlo": (monte_carlo, ["run_study", "run_monte_carlo", "cluster_client"]),
     "identify": (identify, ["simulate_experiment", "identify", "truth_parameters"]),
 }
-EXPENSIVE_SHARED = (scenarios, ["make_batch", "quasi_static_load_model"])
+EXPENSIVE_SHARED = [
+    (scenarios, ["make_batch", "quasi_static_load_model"]),
+    (cluster, ["cluster_client", "local_cluster", "connect"]),
+]
 
 
 @pytest.fixture
@@ -50,7 +55,7 @@ def nothing_built(monkeypatch):
 
         return fail
 
-    for module, names in [*EXPENSIVE.values(), EXPENSIVE_SHARED]:
+    for module, names in [*EXPENSIVE.values(), *EXPENSIVE_SHARED]:
         for name in names:
             monkeypatch.setattr(module, name, forbid(f"{module.__name__}.{name}"))
 
@@ -93,6 +98,10 @@ class Paths:
         self.not_json.write_text("{not json")
         self.binary = root / "binary.json"
         self.binary.write_bytes(b"\xff\xfe\x00\x81")
+        self.study = root / "study"  # a Monte Carlo study of one sea state
+        MemberStore(self.study).start(
+            monte_carlo.sea_grid((0,), (1.0,), (8.0,), (0.0,)), StudyConfig()
+        )
 
     def gains(self, name, **changes):
         return str(_gains_file(self.root, name, **changes))
@@ -212,6 +221,20 @@ CASES = [
     ("monte_carlo", lambda p: ["--seeds", "-1"], "--seeds"),
     ("monte_carlo", lambda p: ["--payload-mass", "-5"], "--payload-mass"),
     ("monte_carlo", lambda p: ["--wetted", "sides"], "--wetted"),
+    ("monte_carlo", lambda p: ["--workers", "0"], "--workers"),
+    ("monte_carlo", lambda p: ["--workers", "-1"], "--workers"),
+    ("monte_carlo", lambda p: ["--workers", "100000"], "--workers"),
+    ("monte_carlo", lambda p: ["--workers", "two"], "--workers"),
+    ("monte_carlo", lambda p: ["--scheduler", "not an address"], "--scheduler"),
+    ("monte_carlo", lambda p: ["--workers", "1", "--scheduler", "tcp://h:1"], "--scheduler"),
+    ("monte_carlo", lambda p: ["--resume", "--out", str(p.root / "new")], "--resume"),
+    ("monte_carlo", lambda p: ["--resume", "--out", str(p.study)], "differs in"),
+    ("tune_dp", lambda p: ["--workers", "0"], "--workers"),
+    ("tune_dp", lambda p: ["--workers", "-1"], "--workers"),
+    ("tune_dp", lambda p: ["--scheduler", "10.0.0.1"], "--scheduler"),
+    ("tune_dp", lambda p: ["--workers", "1", "--evaluate", "x"], "--evaluate"),
+    ("tune_crane", lambda p: ["--workers", "0"], "--workers"),
+    ("tune_crane", lambda p: ["--scheduler", "tcp://"], "--scheduler"),
     (
         "monte_carlo",
         lambda p: ["--seeds", *map(str, range(1000)), "--hs", *map(str, range(20))],
@@ -250,7 +273,7 @@ class _Shown:
         "FOREIGN",
         "CSV",
     )
-    root, not_json, binary = pathlib.Path("TMP"), "NOTJSON", "BINARY"
+    root, not_json, binary, study = pathlib.Path("TMP"), "NOTJSON", "BINARY", "STUDY"
 
     def gains(self, name, **changes):
         return f"gains:{name}"
@@ -363,9 +386,12 @@ def test_an_interrupt_is_exit_130_and_a_bug_keeps_its_traceback(tmp_path, monkey
         run_command("tune_dp", tune_dp.main, argv)
 
 
-def _fake_monte_carlo(grid, horizon, settle, chunk, payload=None, wetted="bottom"):
-    assert wetted in ("bottom", "hull")
+def _fake_study(client, grid, config, store=None, resume=False, **_):
+    """run_study at once: every member inside the limits, stored as a real study's."""
+    assert config.wetted in ("bottom", "hull")
     n = len(grid["seed"])
+    if not resume:
+        store.start(grid, config)
     stats = {
         **grid,
         "max_roll_deg": np.full(n, 1.0),
@@ -374,32 +400,67 @@ def _fake_monte_carlo(grid, horizon, settle, chunk, payload=None, wetted="bottom
         "max_footprint_m": np.full(n, 0.5),
         "p95_footprint_m": np.full(n, 0.4),
         "energy_kwh": np.ones(n),
+        "steps": np.full(n, 10),
         "ok": np.ones(n, bool),
+        "reason": np.full(n, "", dtype=object),
     }
+    for i in range(n):
+        store.write({"index": i, **{k: np.asarray(v[i]).item() for k, v in stats.items()}})
     info = {
         "members": n,
-        "chunk": chunk,
+        "computed": n,
+        "resumed": 0,
+        "failed": 0,
+        "workers": 1,
+        "chunk": config.chunk,
+        "wall_time_s": 1.0,
         "compile_time_s": 0.0,
         "aggregate_real_time_factor": 1.0,
-        "single_run_real_time_factor": 1.0,
+        "jax": "x",
+        "backend": "cpu",
     }
     return stats, info
 
 
+class _FakeClient:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
 def test_monte_carlo_lists_exactly_the_files_it_leaves(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(monte_carlo, "measure_real_time_factors", _fake_monte_carlo)
+    monkeypatch.setattr(monte_carlo, "run_study", _fake_study)
+    monkeypatch.setattr(monte_carlo, "cluster_client", lambda *a, **k: _FakeClient())
+    monkeypatch.setattr(monte_carlo, "worker_count", lambda client: 1)
     out = tmp_path / "mc"
-    argv = ["--seeds", "0", "--hs", "1", "--tp", "8", "--relative", "0", "--out", str(out)]
+    argv = ["--seeds", "0", "1", "--hs", "1", "--tp", "8", "--relative", "0", "--out", str(out)]
     for _ in range(2):  # the second run replaces the first one's folder
         assert run_command("monte_carlo", monte_carlo.main, argv) == 0
         printed = capsys.readouterr().out.splitlines()[-1]
         assert printed.startswith("wrote ")
-        listed = sorted(printed.removeprefix("wrote ").split(", "))
+        files, members = printed.removeprefix("wrote ").split("; ")
+        listed = sorted(files.split(", "))
         present = sorted(
             str(p) for p in out.rglob("*") if p.is_file() and not p.name.startswith(".")
         )
-        assert listed == present and len(listed) == 4
+        member_files = [p for p in present if p.startswith(str(out / "members") + "/")]
+        assert listed == [p for p in present if p not in member_files] and len(listed) == 6
+        assert members == f"2 member files in {out / 'members'}" and len(member_files) == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mc"]  # no temporaries left
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2_within_seconds(tmp_path, capsys):
+    argv = ["--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "mc")]
+    tick = time.perf_counter()
+    code = run_command("monte_carlo", monte_carlo.main, argv)
+    took = time.perf_counter() - tick
+    err = capsys.readouterr().err
+    assert code == EXIT_INPUT and err.count("\n") == 1, err
+    assert err.startswith("monte_carlo: error: --scheduler tcp://127.0.0.1:9: no Dask scheduler")
+    assert took < 10.0, f"{took:.1f} s"
+    assert not (tmp_path / "mc").exists()
 
 
 def test_tune_dp_evaluate_reads_the_files_first_and_uses_dt(tmp_path, monkeypatch, capsys):

@@ -1,0 +1,167 @@
+"""The Monte Carlo on a Dask cluster: members as tasks, written as they finish; a killed
+worker, an interrupted study and a diverging sea.
+
+One local cluster of two workers serves the module, with a compilation cache of its own,
+so that a worker the nanny restarts after a kill loads the compiled solve instead of
+compiling it again. The members are short (30 s of the loaded lift) so the whole file stays
+within a minute or two once the first worker has compiled.
+"""
+
+import os
+import pathlib
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from tuning.cluster import cluster_client, worker_count
+from tuning.members import STATS, StudyConfig, solve_members
+from tuning.monte_carlo import run_study, sea_grid, write_results
+from tuning.study_store import MemberStore
+
+CONFIG = StudyConfig(horizon=30.0, settle=5.0)
+GRID = sea_grid(seeds=(0, 1, 2), hs=(1.0, 2.0), tp=(8.0,), relative_deg=(0.0, 90.0))
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("jax-cache"))
+
+
+@pytest.fixture(scope="module")
+def client(cache):
+    with cluster_client(2, cache_dir=cache) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def reference(client, tmp_path_factory):
+    """The grid, uninterrupted, and its members.csv text."""
+    stats, info = run_study(client, GRID, CONFIG, progress=False)
+    return stats, info, _csv(stats, info, tmp_path_factory.mktemp("reference"))
+
+
+def _csv(stats, info, folder) -> str:
+    from tuning.monte_carlo import Limits, operability
+
+    limits = Limits()
+    write_results(stats, info, operability(stats, limits), limits, folder)
+    return (pathlib.Path(folder) / "members.csv").read_text()
+
+
+def test_the_local_workers_are_single_threaded_on_cpus_of_their_own(client):
+    def setting():
+        import jax
+
+        return (
+            sorted(os.sched_getaffinity(0)),
+            os.environ["OMP_NUM_THREADS"],
+            jax.config.jax_enable_x64,
+        )
+
+    seen = list(client.run(setting).values())
+    cpus = [tuple(s[0]) for s in seen]
+    assert all(len(c) == 1 for c in cpus) and len(set(cpus)) == len(cpus) == 2
+    assert all(s[1] == "1" and s[2] for s in seen)
+
+
+def test_every_member_solves_once_on_the_cluster(reference):
+    stats, info, _ = reference
+    assert np.all(stats["ok"]) and info["computed"] == len(GRID["seed"]) == info["members"]
+    assert info["workers"] == 2 and info["aggregate_real_time_factor"] > 0
+    assert np.all(stats["steps"] > 0) and np.all(stats["max_tension_kn"] > stats["p95_tension_kn"])
+
+
+@pytest.mark.slow  # a compile of the solve in this process besides the workers' (~1 min)
+def test_the_cluster_matches_this_process(reference):
+    stats = reference[0]
+    rows = [
+        dict(index=i, **{c: GRID[c][i].item() for c in ("seed", "hs", "tp", "relative_deg")})
+        for i in (0, 5)
+    ]
+    # The same members solved here: equinox's checks raise here, not NaN as on the
+    # workers, so the programs differ in their error paths only.
+    for record in [r for row in rows for r in solve_members(CONFIG, [row])]:
+        for k in STATS:
+            np.testing.assert_allclose(stats[k][record["index"]], record[k], rtol=1e-9)
+
+
+def test_a_killed_worker_loses_no_member(client, reference, tmp_path):
+    _, _, expected = reference
+    seen = []
+
+    def kill_the_first(record):
+        seen.append(record["index"])
+        if len(seen) == 1:  # the worker that ran it has more members waiting
+            os.kill(record["pid"], signal.SIGKILL)
+
+    store = MemberStore(tmp_path)
+    stats, info = run_study(client, GRID, CONFIG, store, progress=False, on_record=kill_the_first)
+    assert sorted(seen) == list(range(len(GRID["seed"])))  # each member once
+    assert sorted(store.finished(GRID)) == list(range(len(GRID["seed"])))
+    assert _csv(stats, info, tmp_path / "out") == expected
+    deadline = time.time() + 60  # the nanny brings the killed worker back
+    while worker_count(client) < 2 and time.time() < deadline:
+        time.sleep(0.5)
+    assert worker_count(client) == 2
+
+
+def test_an_interrupted_study_resumes_without_computing_a_member_twice(client, reference, tmp_path):
+    _, _, expected = reference
+    first = []
+
+    def interrupt(record):
+        first.append(record["index"])
+        if len(first) == 3:
+            raise KeyboardInterrupt
+
+    store = MemberStore(tmp_path)
+    with pytest.raises(KeyboardInterrupt):
+        run_study(client, GRID, CONFIG, store, progress=False, on_record=interrupt)
+    kept = {i: store.path(i).stat().st_mtime_ns for i in store.finished(GRID)}
+    assert sorted(kept) == sorted(first)
+    second = []
+    store.check_resumable("--resume", GRID, CONFIG)
+    stats, info = run_study(
+        client,
+        GRID,
+        CONFIG,
+        store,
+        resume=True,
+        progress=False,
+        on_record=lambda r: second.append(r["index"]),
+    )
+    assert set(second).isdisjoint(kept) and sorted([*kept, *second]) == list(range(12))
+    assert info["resumed"] == len(kept) and info["computed"] == 12 - len(kept)
+    assert {i: store.path(i).stat().st_mtime_ns for i in kept} == kept  # not rewritten
+    assert _csv(stats, info, tmp_path / "out") == expected
+
+
+def test_a_resume_of_another_grid_is_refused(tmp_path):
+    store = MemberStore(tmp_path)
+    with pytest.raises(ValueError, match="--resume: .* holds no study to resume"):
+        store.check_resumable("--resume", GRID, CONFIG)
+    store.start(GRID, CONFIG)
+    other = sea_grid(seeds=(0, 1, 2), hs=(1.0, 3.0), tp=(8.0,), relative_deg=(0.0, 90.0))
+    with pytest.raises(ValueError, match="differs in hs"):
+        store.check_resumable("--resume", other, CONFIG)
+    with pytest.raises(ValueError, match="differs in horizon"):
+        store.check_resumable("--resume", GRID, StudyConfig(horizon=31.0, settle=5.0))
+
+
+def test_a_diverging_sea_is_flagged_and_the_others_go_on(client, reference, tmp_path):
+    stats_ref = reference[0]
+    grid = sea_grid(seeds=(0,), hs=(1.0, 25.0), tp=(8.0,), relative_deg=(90.0,))
+    stats, info = run_study(client, grid, CONFIG, MemberStore(tmp_path), progress=False)
+    assert stats["ok"].tolist() == [True, False] and info["failed"] == 1
+    assert stats["reason"][1].startswith("solver: ") or "non-finite" in stats["reason"][1]
+    assert all(np.isnan(stats[k][1]) for k in STATS)
+    # The calm member is the reference study's own (seed 0, Hs 1 m, 90°), bit for bit.
+    i = int(
+        np.flatnonzero((GRID["seed"] == 0) & (GRID["hs"] == 1.0) & (GRID["relative_deg"] == 90.0))[
+            0
+        ]
+    )
+    assert all(stats[k][0] == stats_ref[k][i] for k in STATS)

@@ -1,0 +1,275 @@
+"""One Monte Carlo task: a chunk of sea-state members of the loaded lift, solved in one
+compiled program on whatever process runs it (a Dask worker, or this one).
+
+A member is one sea state (seed, Hs, Tp, wave direction relative to the bow) of the loaded
+case. `solve_members(config, members)` builds the case once per process and
+`StudyConfig` (`_prepared`, cached), solves the chunk as one `vmap` of one IMEX solve (a
+chunk of one on CPU: an adaptive solve in a vmap takes the smallest step of any member),
+and returns one record per member: its window statistics (`STATS`), step count, whether
+it solved and why not, and the seconds it took and spent compiling. Every member of every
+chunk of a study has the same shapes, so a process compiles the solve once and reuses it
+for every chunk it runs.
+
+A member that fails is a record too, never an exception: `ok` False and `reason` saying
+what the solver reported (its diffrax message), that the state became non-finite, or the
+error raised while building or solving it.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import asdict, dataclass
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vesselsim.control.crane import default_crane_controller
+from vesselsim.programs import stored_program
+from vesselsim.reference import (
+    PAYLOAD_MASS,
+    WETTED,
+    default_dp_controller,
+    reference_environment,
+    reference_model,
+    reference_payload,
+    reference_wire,
+)
+from vesselsim.simulate import canonical, default_solver, solve_closed_loop
+from vesselsim.system import initial_closed_loop_state
+
+STATS = {
+    "max_roll_deg": "max |roll| [deg]",
+    "max_tension_kn": "max top tension [kN]",
+    "p95_tension_kn": "95th percentile top tension [kN]",
+    "max_footprint_m": "max horizontal distance to the set-point [m]",
+    "p95_footprint_m": "95th percentile horizontal distance to the set-point [m]",
+    "energy_kwh": "thruster energy over the window [kWh]",
+}
+GRID_COLUMNS = ("seed", "hs", "tp", "relative_deg")
+# A member's step budget: the loaded lift takes about 4 adaptive steps per simulated
+# second; a sea that drives the solve to tiny steps (a diverging member) is stopped at
+# this many, a few seconds of stepping, and flagged.
+STEPS_PER_SIMULATED_S = 50
+STEPS_MIN = 5_000
+#: What a member's solve reports: its statistics are NaN unless ok.
+OUTCOME_COLUMNS = ("steps", "ok", "reason")
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """What every member of a study shares, all that its result depends on besides its
+    sea state: horizon, settle (statistics after it), dt (save step) [s], the solver's
+    rtol, the payload's dry mass [kg], the wetted surface (`vesselsim.reference.WETTED`)
+    and chunk, the members per compiled solve (a vmapped chunk steps in lockstep, so its
+    members' results depend on it)."""
+
+    horizon: float = 300.0
+    settle: float = 100.0
+    dt: float = 0.5
+    rtol: float = 1e-4
+    payload_mass: float = PAYLOAD_MASS
+    wetted: str = "bottom"
+    chunk: int = 1
+
+    def __post_init__(self):
+        if not self.horizon > self.settle >= 0:
+            raise ValueError(
+                f"need horizon > settle >= 0 s, got horizon {self.horizon}, settle {self.settle}"
+            )
+        if not 0 < self.dt <= self.horizon:
+            raise ValueError(f"dt must be in (0, horizon] s, got {self.dt}")
+        if not (isinstance(self.chunk, int) and self.chunk >= 1):
+            raise ValueError(f"chunk must be an integer >= 1, got {self.chunk!r}")
+        if self.wetted not in WETTED:
+            raise ValueError(f"wetted must be one of {list(WETTED)}, got {self.wetted!r}")
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def setup(payload_mass: float = PAYLOAD_MASS, wetted: str = "bottom"):
+    """The loaded case of the case study with a payload of dry mass `payload_mass` [kg]
+    (the reference 100 t by default) and the waves on the `wetted` surface: (model, DP
+    controller, crane controller, initial state)."""
+    payload = reference_payload(payload_mass)
+    model = reference_model(wire=reference_wire(payload=payload), wetted=wetted)
+    ctrl = default_dp_controller()
+    q0 = initial_closed_loop_state(
+        reference_model(wire=reference_wire(attached=0.0, payload=payload), wetted=wetted), ctrl
+    ).q
+    crane = default_crane_controller(model.multibody, q0[6:])
+    state0 = initial_closed_loop_state(model, ctrl, None, crane)
+    return model, ctrl, crane, state0
+
+
+@functools.lru_cache(maxsize=4)
+def _prepared(horizon, dt, rtol, payload_mass, wetted):
+    """The case, solver and save times of a study, built once per process."""
+    model, ctrl, crane, state0 = setup(payload_mass, wetted)
+    args = canonical((model, ctrl, state0, crane))
+    ts = jnp.arange(0.0, horizon + dt / 2, dt)
+    return args, float(ctrl.start[2]), default_solver(model, rtol), ts
+
+
+def environments(columns, heading_rad: float):
+    """The stacked `Environment`s of members given as grid columns (B,) each."""
+    envs = [
+        reference_environment(int(s), h, t, float(np.rad2deg(heading_rad)) + r)
+        for s, h, t, r in zip(*(columns[c] for c in GRID_COLUMNS), strict=True)
+    ]
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *envs)
+
+
+def _chunk_stats(model, envs, ctrl, state0, crane, ts, settle, solver, rtol, max_steps):
+    """Window statistics (STATS), steps, diffrax result code and finiteness of each member
+    of the chunk `envs`, all (B,); each solve stops at `max_steps` (a Python int)."""
+
+    def one(env):
+        run = solve_closed_loop(
+            model,
+            env,
+            ctrl,
+            state0,
+            ts,
+            crane,
+            solver=solver,
+            rtol=rtol,
+            atol=rtol,
+            max_steps=max_steps,
+        )
+        keep = ts >= settle
+        roll = jnp.rad2deg(jnp.abs(run.state.q[:, 3]))
+        tension = run.signals.tension[:, 0] / 1e3
+        offset = run.state.q[:, 0:2] - ctrl.start[None, 0:2]
+        footprint = jnp.sqrt(jnp.sum(offset**2, axis=1))
+        # Percentiles over the window: move the samples before `settle` to -inf.
+        low = jnp.where(keep, 0.0, -jnp.inf)
+        i0 = jnp.argmax(keep)  # the first sample of the window
+        stats = {
+            "max_roll_deg": jnp.max(jnp.where(keep, roll, 0.0)),
+            "max_tension_kn": jnp.max(jnp.where(keep, tension, 0.0)),
+            "p95_tension_kn": window_percentile(tension + low, keep, 95.0),
+            "max_footprint_m": jnp.max(jnp.where(keep, footprint, 0.0)),
+            "p95_footprint_m": window_percentile(footprint + low, keep, 95.0),
+            "energy_kwh": (run.state.energy[-1] - run.state.energy[i0]) / 3.6e6,
+        }
+        finite = jnp.all(jnp.isfinite(run.state.q))
+        return stats, run.num_steps, run.result._value, finite
+
+    return jax.vmap(one)(envs)
+
+
+#: `_chunk_stats` compiled once per process, and kept across processes where a compilation
+#: cache is set (`vesselsim.programs`: a worker then skips tracing it as well).
+chunk_stats = stored_program(_chunk_stats, "monte-carlo-chunk")
+
+
+def window_percentile(x, keep, p):
+    """p-th percentile of x over the samples where keep (the others are -inf)."""
+    n = jnp.sum(keep)
+    ordered = jnp.sort(x)
+    # The window's samples sit at the end of the sorted array.
+    start = x.shape[0] - n
+    pos = start + (p / 100.0) * (n - 1)
+    lo = jnp.floor(pos).astype(int)
+    hi = jnp.minimum(lo + 1, x.shape[0] - 1)
+    frac = pos - lo
+    return ordered[lo] * (1.0 - frac) + ordered[hi] * frac
+
+
+def failure_reason(result_code: int, finite: bool) -> str:
+    """Why a member did not solve ("" if it did)."""
+    if int(result_code) != 0:
+        return f"solver: {diffrax.RESULTS._index_to_message[int(result_code)]}"
+    if not finite:
+        return "the state became non-finite (NaN or inf)"
+    return ""
+
+
+_COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+_compile_seconds = [0.0]
+
+
+def _count_compile(event, duration, **_):
+    if event in _COMPILE_EVENTS:
+        _compile_seconds[0] += duration
+
+
+jax.monitoring.register_event_duration_secs_listener(_count_compile)
+
+
+def compile_seconds() -> float:
+    """JAX's tracing, lowering and compile time in this process so far [s]."""
+    return _compile_seconds[0]
+
+
+def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
+    """Records of `members` (dicts with "index" and the GRID_COLUMNS), solved as one chunk
+    of `config.chunk` (the last chunk of a study is padded to it with its last member).
+
+    Each record: the member's index and grid values, STATS (NaN unless ok), steps, ok,
+    reason, and wall_s, compile_s (the seconds this chunk took and spent in JAX's
+    compiler, split evenly over its members) and pid (the process that solved it).
+    """
+    import os
+
+    tick, compiled = time.perf_counter(), compile_seconds()
+    n = len(members)
+    columns = {c: np.array([m[c] for m in members]) for c in GRID_COLUMNS}
+    try:
+        args, heading, solver, ts = _prepared(
+            config.horizon, config.dt, config.rtol, config.payload_mass, config.wetted
+        )
+        if n < config.chunk:  # pad to the compiled size
+            columns = {
+                c: np.concatenate([v, np.repeat(v[-1:], config.chunk - n)])
+                for c, v in columns.items()
+            }
+        model, ctrl, state0, crane = args
+        stats, steps, result, finite = jax.device_get(
+            chunk_stats(
+                model,
+                environments(columns, heading),
+                ctrl,
+                state0,
+                crane,
+                ts,
+                config.settle,
+                solver,
+                config.rtol,
+                max(STEPS_MIN, int(STEPS_PER_SIMULATED_S * config.horizon)),
+            )
+        )
+        reasons = [failure_reason(result[i], finite[i]) for i in range(n)]
+        error = None
+    except Exception as err:  # noqa: BLE001 - a member's failure is its record, not a crash
+        error = f"error: {type(err).__name__}: {err}"
+        stats = {k: np.full(n, np.nan) for k in STATS}
+        steps, reasons = np.zeros(n, dtype=int), [error] * n
+    wall = (time.perf_counter() - tick) / n
+    compiled = (compile_seconds() - compiled) / n
+    records = []
+    for i, member in enumerate(members):
+        ok = not reasons[i]
+        record = {"index": int(member["index"])}
+        record.update({c: _plain(member[c]) for c in GRID_COLUMNS})
+        record.update({k: float(stats[k][i]) if ok else float("nan") for k in STATS})
+        record.update(steps=int(steps[i]), ok=ok, reason=reasons[i])
+        record.update(
+            wall_s=wall, compile_s=compiled, pid=os.getpid(), backend=jax.default_backend()
+        )
+        records.append(record)
+    return records
+
+
+def _plain(value):
+    """A grid value as a Python int or float (JSON- and CSV-exact)."""
+    value = np.asarray(value).item()
+    return int(value) if isinstance(value, (bool, int, np.integer)) else float(value)
