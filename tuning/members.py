@@ -49,6 +49,16 @@ STATS = {
     "energy_kwh": "thruster energy over the window [kWh]",
 }
 GRID_COLUMNS = ("seed", "hs", "tp", "relative_deg")
+#: A member's time series at the save times (`StudyConfig.series`), with their meaning.
+SERIES = {
+    "north_m": "north position [m]",
+    "east_m": "east position [m]",
+    "down_m": "heave, down [m]",
+    "roll_deg": "roll [deg]",
+    "pitch_deg": "pitch [deg]",
+    "heading_deg": "heading [deg]",
+    "top_tension_kn": "top wire tension [kN]",
+}
 # A member's step budget: the loaded lift takes about 4 adaptive steps per simulated
 # second; a sea that drives the solve to tiny steps (a diverging member) is stopped at
 # this many, a few seconds of stepping, and flagged.
@@ -64,7 +74,8 @@ class StudyConfig:
     sea state: horizon, settle (statistics after it), dt (save step) [s], the solver's
     rtol, the payload's dry mass [kg], the wetted surface (`vesselsim.reference.WETTED`)
     and chunk, the members per compiled solve (a vmapped chunk steps in lockstep, so its
-    members' results depend on it)."""
+    members' results depend on it); series: each record also holds the member's time
+    series (SERIES)."""
 
     horizon: float = 300.0
     settle: float = 100.0
@@ -73,6 +84,7 @@ class StudyConfig:
     payload_mass: float = PAYLOAD_MASS
     wetted: str = "bottom"
     chunk: int = 1
+    series: bool = False
 
     def __post_init__(self):
         if not self.horizon > self.settle >= 0:
@@ -125,7 +137,8 @@ def environments(columns, heading_rad: float):
 
 def _chunk_stats(model, envs, ctrl, state0, crane, ts, settle, solver, rtol, max_steps):
     """Window statistics (STATS), steps, diffrax result code and finiteness of each member
-    of the chunk `envs`, all (B,); each solve stops at `max_steps` (a Python int)."""
+    of the chunk `envs`, all (B,), and its time series at `ts` (SERIES, each (B, T)); each
+    solve stops at `max_steps` (a Python int)."""
 
     def one(env):
         run = solve_closed_loop(
@@ -157,7 +170,18 @@ def _chunk_stats(model, envs, ctrl, state0, crane, ts, settle, solver, rtol, max
             "energy_kwh": (run.state.energy[-1] - run.state.energy[i0]) / 3.6e6,
         }
         finite = jnp.all(jnp.isfinite(run.state.q))
-        return stats, run.num_steps, run.result._value, finite
+        q = run.state.q
+        series = {
+            "north_m": q[:, 0],
+            "east_m": q[:, 1],
+            "down_m": q[:, 2],
+            "roll_deg": jnp.rad2deg(q[:, 3]),
+            "pitch_deg": jnp.rad2deg(q[:, 4]),
+            "heading_deg": jnp.rad2deg(q[:, 5]),
+            "top_tension_kn": tension,
+        }
+        # diffrax's result code: the member's own reason when it fails (`failure_reason`).
+        return stats, run.num_steps, run.result._value, finite, series
 
     return jax.vmap(one)(envs)
 
@@ -216,7 +240,9 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
 
     Each record: the member's index and grid values, STATS (NaN unless ok), steps, ok,
     reason, and wall_s, compile_s (the seconds this chunk took and spent in JAX's
-    compiler, split evenly over its members) and pid (the process that solved it).
+    compiler, split evenly over its members), pid (the process that solved it) and
+    backend; with `config.series`, "series": {name: (T,) array} of SERIES at the save
+    times.
     """
     import os
 
@@ -233,7 +259,7 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
                 for c, v in columns.items()
             }
         model, ctrl, state0, crane = args
-        stats, steps, result, finite = jax.device_get(
+        stats, steps, result, finite, series = jax.device_get(
             chunk_stats(
                 model,
                 environments(columns, heading),
@@ -248,11 +274,10 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
             )
         )
         reasons = [failure_reason(result[i], finite[i]) for i in range(n)]
-        error = None
     except Exception as err:  # noqa: BLE001 - a member's failure is its record, not a crash
         error = f"error: {type(err).__name__}: {err}"
         stats = {k: np.full(n, np.nan) for k in STATS}
-        steps, reasons = np.zeros(n, dtype=int), [error] * n
+        steps, reasons, series = np.zeros(n, dtype=int), [error] * n, None
     wall = (time.perf_counter() - tick) / n
     compiled = (compile_seconds() - compiled) / n
     records = []
@@ -265,8 +290,27 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
         record.update(
             wall_s=wall, compile_s=compiled, pid=os.getpid(), backend=jax.default_backend()
         )
+        if config.series and series is not None:
+            record["series"] = {k: np.asarray(series[k][i]) for k in SERIES}
         records.append(record)
     return records
+
+
+def series_dataset(record: dict, config: StudyConfig):
+    """A record's time series as an xarray Dataset along `t_s` [s], with units, and the
+    member's sea state and outcome as attributes."""
+    import xarray as xr
+
+    t = np.arange(0.0, config.horizon + config.dt / 2, config.dt)
+    ds = xr.Dataset(
+        {k: ("t_s", np.asarray(v)) for k, v in record["series"].items()}, coords={"t_s": t}
+    )
+    ds["t_s"].attrs["units"] = "s"
+    for name, text in SERIES.items():
+        ds[name].attrs.update(units=text.rsplit("[", 1)[1].rstrip("]"), long_name=text)
+    ds.attrs.update({c: record[c] for c in (*GRID_COLUMNS, "index", "steps", "reason")})
+    ds.attrs["ok"] = int(record["ok"])
+    return ds
 
 
 def _plain(value):

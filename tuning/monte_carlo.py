@@ -228,8 +228,9 @@ def run_study(
         else:
             if store is not None:
                 for record in records:
-                    store.write(record)
+                    store.write(record, config)
         for record in records:
+            record.pop("series", None)  # on disk now; a long study would hold them all
             done[record["index"]] = record
             if on_record is not None:
                 on_record(record)
@@ -552,6 +553,12 @@ def build_parser() -> argparse.ArgumentParser:
         "each member is written to its members/ folder as it finishes",
     )
     parser.add_argument(
+        "--series",
+        action="store_true",
+        help="also keep each member's time series (position, attitude, top tension) in "
+        "members/NNNNNN.nc of --out",
+    )
+    parser.add_argument(
         "--resume",
         action="store_true",
         help="go on with the interrupted study in --out: compute only the members it lacks "
@@ -611,7 +618,9 @@ def main(argv=None) -> int:
     )
     out = check_replaceable("--out", args.out)
     grid = sea_grid(seeds, hs, tp, relative)
-    config = StudyConfig(horizon, settle, DT, RTOL, payload_mass, args.wetted, chunk)
+    config = StudyConfig(
+        horizon, settle, DT, RTOL, payload_mass, args.wetted, chunk, series=args.series
+    )
     store = MemberStore(out)
     if args.resume:
         store.check_resumable("--resume", grid, config)

@@ -4,6 +4,7 @@ The layout, inside the study's output folder:
 
     study.json              what the study is: its grid and `StudyConfig`
     members/000012.json     the record of member 12 (`tuning.members.solve_members`)
+    members/000012.nc       its time series, if the study keeps them (`--series`)
 
 A member file is written through a temporary file and one rename, so an interrupted study
 leaves only whole files, and `--resume` takes up where it stopped: it computes the
@@ -19,7 +20,7 @@ import pathlib
 
 import numpy as np
 
-from vesselsim.user_input import write_file_atomically
+from vesselsim.user_input import partial_output, write_file_atomically
 
 from .members import GRID_COLUMNS, StudyConfig
 
@@ -55,7 +56,7 @@ class MemberStore:
     def start(self, grid: dict, config: StudyConfig) -> None:
         """A new study: forget any members of an earlier one, record this one."""
         if self.members.is_dir():
-            for path in self.members.glob("*.json"):
+            for path in [*self.members.glob("*.json"), *self.members.glob("*.nc")]:
                 path.unlink()
         write_file_atomically(
             self.folder / STUDY_FILE, json.dumps(study_document(grid, config), indent=1) + "\n"
@@ -82,7 +83,21 @@ class MemberStore:
                 "without --resume"
             )
 
-    def write(self, record: dict) -> None:
+    def write(self, record: dict, config: StudyConfig | None = None) -> None:
+        """The record's file; its time series (if it has them, `config` given) go to a
+        NetCDF file beside it, members/NNNNNN.nc, written before it."""
+        record = dict(record)
+        series = record.pop("series", None)
+        if series is not None and config is not None:
+            from .members import series_dataset
+
+            path = self.path(record["index"]).with_suffix(".nc")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with partial_output(path.with_suffix(".nc.partial")) as partial:
+                series_dataset({**record, "series": series}, config).to_netcdf(
+                    partial, engine="h5netcdf"
+                )
+                partial.replace(path)
         write_file_atomically(self.path(record["index"]), json.dumps(record) + "\n")
 
     def finished(self, grid: dict) -> dict[int, dict]:

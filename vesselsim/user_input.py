@@ -289,6 +289,7 @@ RUN_FILES = (
     "members.nc",
     "study.json",
     "members/*.json",
+    "members/*.nc",
     "operability.csv",
     "operability.png",
 )

@@ -1,8 +1,8 @@
 """The Monte Carlo on a Dask cluster: members as tasks, written as they finish; a killed
 worker, an interrupted study and a diverging sea.
 
-One local cluster of two workers serves the module, with a compilation cache of its own,
-so that a worker the nanny restarts after a kill loads the compiled solve instead of
+One local cluster of two workers serves the module, with the tests' compilation cache, so
+that a worker the nanny restarts after a kill loads the compiled solve instead of
 compiling it again. The members are short (30 s of the loaded lift) so the whole file stays
 within a minute or two once the first worker has compiled.
 """
@@ -20,14 +20,16 @@ from tuning.members import STATS, StudyConfig, solve_members
 from tuning.monte_carlo import run_study, sea_grid, write_results
 from tuning.study_store import MemberStore
 
-CONFIG = StudyConfig(horizon=30.0, settle=5.0)
+# The notebook 04's study: its compiled solve is then shared through the cache.
+CONFIG = StudyConfig(horizon=30.0, settle=10.0)
 GRID = sea_grid(seeds=(0, 1, 2), hs=(1.0, 2.0), tp=(8.0,), relative_deg=(0.0, 90.0))
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    return str(tmp_path_factory.mktemp("jax-cache"))
+def cache():
+    """The tests' compilation cache (tests/conftest.py), which the notebooks share."""
+    return os.environ["VESSELSIM_CACHE_DIR"]
 
 
 @pytest.fixture(scope="module")
@@ -53,18 +55,22 @@ def _csv(stats, info, folder) -> str:
 
 def test_the_local_workers_are_single_threaded_on_cpus_of_their_own(client):
     def setting():
+        import sys
+
         import jax
 
         return (
             sorted(os.sched_getaffinity(0)),
             os.environ["OMP_NUM_THREADS"],
             jax.config.jax_enable_x64,
+            # Spawned, not forked: a fork would hold this test process's modules.
+            "_pytest" not in sys.modules,
         )
 
     seen = list(client.run(setting).values())
     cpus = [tuple(s[0]) for s in seen]
     assert all(len(c) == 1 for c in cpus) and len(set(cpus)) == len(cpus) == 2
-    assert all(s[1] == "1" and s[2] for s in seen)
+    assert all(s[1] == "1" and s[2] and s[3] for s in seen)
 
 
 def test_every_member_solves_once_on_the_cluster(reference):
@@ -148,7 +154,7 @@ def test_a_resume_of_another_grid_is_refused(tmp_path):
     with pytest.raises(ValueError, match="differs in hs"):
         store.check_resumable("--resume", other, CONFIG)
     with pytest.raises(ValueError, match="differs in horizon"):
-        store.check_resumable("--resume", GRID, StudyConfig(horizon=31.0, settle=5.0))
+        store.check_resumable("--resume", GRID, StudyConfig(horizon=31.0, settle=10.0))
 
 
 def test_a_diverging_sea_is_flagged_and_the_others_go_on(client, reference, tmp_path):
@@ -165,3 +171,23 @@ def test_a_diverging_sea_is_flagged_and_the_others_go_on(client, reference, tmp_
         ]
     )
     assert all(stats[k][0] == stats_ref[k][i] for k in STATS)
+
+
+def test_a_member_keeps_its_time_series_on_request(client, reference, tmp_path):
+    import dataclasses
+
+    import xarray as xr
+
+    stats_ref = reference[0]
+    config = dataclasses.replace(CONFIG, series=True)
+    grid = {c: v[:2] for c, v in GRID.items()}
+    store = MemberStore(tmp_path)
+    stats, _ = run_study(client, grid, config, store, progress=False)
+    for i in range(2):
+        with xr.open_dataset(store.path(i).with_suffix(".nc"), engine="h5netcdf") as ds:
+            window = ds.where(ds.t_s >= config.settle, drop=True)
+            assert float(abs(window.roll_deg).max()) == stats["max_roll_deg"][i]
+            assert float(window.top_tension_kn.max()) == stats["max_tension_kn"][i]
+            assert ds.roll_deg.attrs["units"] == "deg" and ds.attrs["seed"] == grid["seed"][i]
+        # The series change nothing of the statistics: the same members, bit for bit.
+        assert all(stats[k][i] == stats_ref[k][i] for k in STATS)
