@@ -1,22 +1,34 @@
-"""Identify model parameters from a measured trajectory by least squares through the
+"""Identify model parameters from measured trajectories by least squares through the
 simulator.
 
-The experiment is a thruster test in calm water: the vessel, its crane held by the
+An experiment is a thruster test in calm water: the vessel, its crane held by the
 drives and a load on the hook (as a quasi-static point mass at the tip, as in
 `tuning.scenarios`), starts at rest in hydrostatic equilibrium. Known body-frame forces
 τ(t) (surge force, sway force, yaw moment, as the thrusters delivered them) push it
-about, and the current carries it. The data are the time series
+about, and the current carries it. The data of one experiment are the time series
 
     t_s, north_m, east_m, heading_deg, roll_deg, surge_force_n, sway_force_n, yaw_moment_nm
 
 (SI, angles in degrees), from a simulation with noise (`simulate_experiment`) or from a
 user's CSV or NetCDF file (`load_measurements`). The fit (optimistix Levenberg–Marquardt)
-minimises Σ ((y_sim − y) / σ)² over the chosen parameters:
+minimises Σ ((y_sim − y) / σ)² over the chosen parameters, summed over one or several
+experiments (each with its own time grid, inputs and length; the same vessel, load and
+current in all):
 
 - "damping": linear damping D_L in surge, sway, yaw [kg/s, kg/s, kg·m²/s];
 - "added_mass": added mass A in surge, sway [kg] and yaw [kg·m²];
 - "payload": the load's mass at the tip [kg];
 - "current": current speed [m/s] and the direction it flows towards [deg].
+
+Each experiment i contributes a block of the residual vector, r_i = ((y_sim − y)/σ)
+raveled (4 T_i,), and of its Jacobian, J_i (4 T_i, p), from one forward-mode solve
+(`experiment_block`); the fit's r and J stack the blocks in the order the experiments are
+given. The blocks are computed in this process (all of them in one compiled program), or,
+with a Dask client (`identify(..., client=)`, `--workers` / `--scheduler`), one task per
+experiment on the cluster's workers at every Levenberg–Marquardt step, each worker
+compiling a block once per experiment length. The blocks are the same to rounding
+whichever computes them, and the same bit for bit on any number of workers (one program,
+one thread each).
 
 Positive parameters are fitted as logarithms. Standard errors come from the Gauss–Newton
 covariance s² (JᵀJ)⁻¹ at the optimum, s² = RSS / (n − p), mapped to physical units by the
@@ -28,10 +40,12 @@ Run: python -m tuning.identify --help
 from __future__ import annotations
 
 import argparse
+import functools
 import io
 import os
 import pathlib
 import sys
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import diffrax
@@ -141,7 +155,8 @@ def check_measurements(data: Measurements) -> Measurements:
 
 def load_measurements(path) -> Measurements:
     """Read a CSV (header row = COLUMNS, in any order) or NetCDF file (variables named by
-    COLUMNS along one dimension, with `units` attributes m, deg, N, N m if present)."""
+    COLUMNS along one dimension, with `units` attributes m, deg, N, N m if present),
+    checked by `check_measurements`; every ValueError names the file."""
     path = pathlib.Path(path)
     if not path.exists():
         raise ValueError(f"measurement file {path} does not exist")
@@ -163,7 +178,10 @@ def load_measurements(path) -> Measurements:
         with path.open() as f:
             header = [h.strip() for h in f.readline().split(",")]
         _check_columns(set(header), path)
-        raw = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        try:
+            raw = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        except ValueError as err:  # a value that is not a number; numpy names no file
+            raise ValueError(f"{path}: {err}") from None
         if raw.shape[1] != len(header):
             raise ValueError(f"{path}: rows have {raw.shape[1]} values, the header {len(header)}")
         table = {name: raw[:, header.index(name)] for name in COLUMNS}
@@ -172,7 +190,10 @@ def load_measurements(path) -> Measurements:
         np.stack([table[c] for c in OUTPUTS], axis=1),
         np.stack([table[c] for c in INPUTS], axis=1),
     )
-    return check_measurements(data)
+    try:
+        return check_measurements(data)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
 
 
 def _unit_of(name: str) -> str:
@@ -336,6 +357,32 @@ def simulate_experiment(
 
 # --- The fit ------------------------------------------------------------------------------
 
+NAMES = {
+    "damping": (["D_surge", "D_sway", "D_yaw"], ["kg/s", "kg/s", "kg m^2/s"]),
+    "added_mass": (["A_surge", "A_sway", "A_yaw"], ["kg", "kg", "kg m^2"]),
+    "payload": (["payload_mass"], ["kg"]),
+    "current": (["current_speed", "current_towards"], ["m/s", "deg"]),
+}
+#: Parameter values as ((group, (value, ...)), ...), physical units: hashable (the key of
+#: a process's compiled block) and picklable (a Dask task's argument), as a dict of arrays
+#: is not.
+FrozenParameters = tuple[tuple[str, tuple[float, ...]], ...]
+
+
+def fixed_parameters(groups, params=None) -> FrozenParameters:
+    """The parameters the fit of `groups` holds fixed: every group not in `groups`, in
+    GROUPS order, at `params` (a dict like truth_parameters; default: the reference)."""
+    params = truth_parameters() if params is None else params
+    return tuple(
+        (g, tuple(float(v) for v in np.atleast_1d(np.asarray(params[g], dtype=float))))
+        for g in GROUPS
+        if g not in groups
+    )
+
+
+def _thaw(fixed: FrozenParameters) -> dict[str, jnp.ndarray]:
+    return {g: jnp.asarray(values, dtype=float) for g, values in fixed}
+
 
 def _to_theta(params, groups):
     theta = {}
@@ -354,10 +401,148 @@ def _from_theta(theta, fixed):
     return params
 
 
+@functools.cache
+def _unravel(groups: tuple[str, ...]):
+    """x (p,) -> {group: values (k,)}: the layout of the fit's parameter vector, that of
+    `ravel_pytree` (the groups in sorted order, each one's values in NAMES order)."""
+    with jax.ensure_compile_time_eval():  # nothing of it in a caller's trace
+        return ravel_pytree({g: np.zeros(len(NAMES[g][0])) for g in groups})[1]
+
+
+def parameter_vector(params, groups) -> np.ndarray:
+    """The fit's parameter vector x (p,) at `params` (a dict like truth_parameters): the
+    natural logarithms of the positive groups' values and the current as it is (speed
+    [m/s], towards [deg]), laid out as `_unravel(groups)` reads it."""
+    for g in groups:
+        want = (len(NAMES[g][0]),)
+        if np.shape(params[g]) != want:
+            raise ValueError(f"{g} must have shape {want}, got {np.shape(params[g])}")
+    return np.asarray(ravel_pytree(_to_theta(params, groups))[0])
+
+
+@functools.cache
+def _base_model() -> VesselModel:
+    """The unloaded reference model that `build` sets the parameters on (one a process)."""
+    # Concrete even when first asked for inside a trace: the cache must not keep tracers.
+    with jax.ensure_compile_time_eval():
+        return reference_model(wire=False)
+
+
+def experiment_residuals(x, groups, fixed: FrozenParameters, data: Measurements, dt=FIT_DT):
+    """The residuals r (4 T,) of one experiment at the parameter vector x (p,)
+    (`parameter_vector`): the simulated minus the measured outputs over NOISE_SIGMA,
+    dimensionless, raveled sample by sample (north, east, heading, roll at t[0], then at
+    t[1], ...). The model is FIT_SOLVER at the fixed step `dt` [s], with `fixed` (as
+    `fixed_parameters` gives it) for the groups not fitted. Traceable in x and in the
+    arrays of `data`."""
+    params = _from_theta(_unravel(tuple(groups))(x), _thaw(fixed))
+    ts, inputs, y = (jnp.asarray(a) for a in (data.t, data.inputs, data.outputs))
+    sim = _simulate(params, _base_model(), ts, inputs, FIT_SOLVER, 1e-6, dt)
+    return ((sim - y) / jnp.asarray(NOISE_SIGMA)[None, :]).ravel()
+
+
+def _value_and_jacfwd(residuals):
+    """(x, *args) -> (r, J): `residuals` and its Jacobian ∂r/∂x (a column per parameter)
+    from one forward-mode pass."""
+
+    def twice(x, *args):
+        r = residuals(x, *args)
+        return r, r
+
+    def both(x, *args):
+        jac, r = jax.jacfwd(twice, has_aux=True)(x, *args)
+        return r, jac
+
+    return both
+
+
+@functools.lru_cache(maxsize=16)
+def _block_program(groups: tuple[str, ...], fixed: FrozenParameters, dt: float):
+    """The compiled (x, t, outputs, inputs) -> (r, J) of one experiment. The data are its
+    arguments, not constants, so a process traces and compiles it once per experiment
+    length T (jit's cache), not once per experiment."""
+
+    def residuals(x, t, outputs, inputs):
+        return experiment_residuals(x, groups, fixed, Measurements(t, outputs, inputs), dt)
+
+    return jax.jit(_value_and_jacfwd(residuals))
+
+
+def experiment_block(
+    x, groups, fixed: FrozenParameters, data: Measurements, dt=FIT_DT
+) -> tuple[np.ndarray, np.ndarray]:
+    """One experiment's block of the fit at the parameter vector x (p,): its residuals
+    r (4 T,) (`experiment_residuals`) and their Jacobian J = ∂r/∂x (4 T, p), float64 numpy
+    arrays, from one forward-mode solve in this process.
+
+    The task a Dask worker runs (`distributed_blocks`), so every argument pickles: x a
+    numpy array, groups a tuple of names, fixed as `fixed_parameters` gives it, data a
+    `Measurements` of numpy arrays, dt a float [s]."""
+    program = _block_program(tuple(groups), fixed, float(dt))
+    r, jac = program(jnp.asarray(x, dtype=float), data.t, data.outputs, data.inputs)
+    return np.asarray(r, dtype=np.float64), np.asarray(jac, dtype=np.float64)
+
+
+def distributed_blocks(
+    client, x, groups, fixed: FrozenParameters, experiments: Sequence[Measurements], dt=FIT_DT
+) -> tuple[np.ndarray, np.ndarray]:
+    """The stacked residuals r (n,) and Jacobian J (n, p) of `experiments` at x (p,),
+    n = Σ 4 T_i: each experiment's block (`experiment_block`) a task on the workers of the
+    Dask `client`, the blocks stacked in the order of `experiments` whichever worker
+    computed each."""
+    x = np.asarray(x, dtype=np.float64)
+    futures = [
+        client.submit(experiment_block, x, tuple(groups), fixed, data, float(dt), pure=False)
+        for data in experiments
+    ]
+    return _stack(client.gather(futures))
+
+
+def _stack(blocks) -> tuple[np.ndarray, np.ndarray]:
+    rs, jacs = zip(*blocks, strict=True)
+    return np.concatenate(rs), np.concatenate(jacs, axis=0)
+
+
+def residuals_and_jacobian(
+    groups, fixed: FrozenParameters, experiments: Sequence[Measurements], dt=FIT_DT, client=None
+) -> Callable:
+    """x (p,) -> (r (n,), J (n, p)): the stacked residuals of `experiments` and their
+    Jacobian, traceable, with J as the derivative of r (its JVP is J @ dx).
+
+    client None: every experiment's residuals in one traced function, compiled into the
+    caller's program. A Dask client: the blocks on its workers (`distributed_blocks`),
+    reached from the caller's program through `jax.pure_callback`; the custom JVP is what
+    lets Levenberg–Marquardt linearise a callback it cannot differentiate."""
+    groups = tuple(groups)
+    if client is None:
+
+        def residuals(x):
+            return jnp.concatenate(
+                [experiment_residuals(x, groups, fixed, data, dt) for data in experiments]
+            )
+
+        return _with_jacobian(residuals)
+    n = sum(4 * data.t.shape[0] for data in experiments)
+    p = sum(len(NAMES[g][0]) for g in groups)
+    shapes = (
+        jax.ShapeDtypeStruct((n,), jnp.float64),
+        jax.ShapeDtypeStruct((n, p), jnp.float64),
+    )
+
+    def on_workers(x):
+        return distributed_blocks(client, x, groups, fixed, experiments, dt)
+
+    def both(x):
+        # Sequential under vmap: one distributed evaluation per point.
+        return jax.pure_callback(on_workers, shapes, x, vmap_method="sequential")
+
+    return _jacobian_as_derivative(both)
+
+
 @dataclass
 class Fit:
     """Estimates and standard errors per parameter (physical units), and the fit's
-    figures: rss, dof = n − p, iterations, success."""
+    figures: rss, dof = n − p, success."""
 
     names: list[str]
     units: list[str]
@@ -372,64 +557,78 @@ class Fit:
         return float(self.estimate[self.names.index(name)])
 
 
-NAMES = {
-    "damping": (["D_surge", "D_sway", "D_yaw"], ["kg/s", "kg/s", "kg m^2/s"]),
-    "added_mass": (["A_surge", "A_sway", "A_yaw"], ["kg", "kg", "kg m^2"]),
-    "payload": (["payload_mass"], ["kg"]),
-    "current": (["current_speed", "current_towards"], ["m/s", "deg"]),
-}
+def _experiments(data) -> tuple[Measurements, ...]:
+    """`data` (one Measurements, or a sequence of them) as a tuple of checked experiments;
+    a ValueError names the experiment that fails."""
+    if isinstance(data, Measurements):
+        return (check_measurements(data),)
+    experiments = tuple(data)
+    if not experiments:
+        raise ValueError("no experiments: give a Measurements or a non-empty sequence of them")
+    checked = []
+    for i, one in enumerate(experiments):
+        if not isinstance(one, Measurements):
+            raise ValueError(f"experiment {i}: expected Measurements, got {type(one).__name__}")
+        try:
+            checked.append(check_measurements(one))
+        except ValueError as err:
+            raise ValueError(f"experiment {i}: {err}") from None
+    return tuple(checked)
 
 
 def identify(
-    data: Measurements, groups=GROUPS, initial=None, dt=FIT_DT, max_steps=60, progress=True
+    data: Measurements | Sequence[Measurements],
+    groups=GROUPS,
+    initial=None,
+    dt=FIT_DT,
+    max_steps=60,
+    progress=True,
+    client=None,
 ) -> Fit:
-    """Levenberg–Marquardt fit of the parameter `groups` to `data`.
+    """Levenberg–Marquardt fit of the parameter `groups` to one experiment (`data` a
+    `Measurements`) or several (a sequence of them, each with its own time grid, inputs
+    and length, the same vessel, load and current): the residuals are the experiments'
+    blocks stacked in the given order, their Jacobian the blocks' Jacobians stacked.
 
     initial: starting values (full dict like truth_parameters; default: the reference
     values scaled by 0.7 for the positive parameters and a current of 0.1 m/s towards
     150°, i.e. a poor first guess). Parameters not in `groups` stay at the reference.
+    dt: the fit's fixed solver step [s].
     progress: print the cost of each Levenberg–Marquardt step.
+    client: a Dask `distributed.Client`: each experiment's block is computed on its
+    workers at every step (`distributed_blocks`); None: in this process.
     """
-    data = check_measurements(data)
+    experiments = _experiments(data)
     groups = tuple(groups)
     bad = [g for g in groups if g not in GROUPS]
     if not groups or bad:
         raise ValueError(f"groups must be a non-empty subset of {list(GROUPS)}, got {list(groups)}")
-    fixed = truth_parameters()
+    truth = truth_parameters()
     if initial is None:
         initial = {
-            g: (v * 0.7 if g != "current" else jnp.array([0.1, 150.0])) for g, v in fixed.items()
+            g: (v * 0.7 if g != "current" else jnp.array([0.1, 150.0])) for g, v in truth.items()
         }
-    ts = jnp.asarray(data.t)
-    inputs = jnp.asarray(data.inputs)
-    y = jnp.asarray(data.outputs)
-    sigma = jnp.asarray(NOISE_SIGMA)
-    base = reference_model(wire=False)
-
-    flat0, unravel = ravel_pytree(_to_theta(initial, groups))
-
-    def residuals(x):
-        sim = _simulate(_from_theta(unravel(x), fixed), base, ts, inputs, FIT_SOLVER, 1e-6, dt)
-        return ((sim - y) / sigma[None, :]).ravel()
-
-    residuals_and_jacobian = _with_jacobian(residuals)
+    fixed = fixed_parameters(groups, truth)
+    x0 = jnp.asarray(parameter_vector(initial, groups))
+    unravel = _unravel(groups)
+    evaluate = residuals_and_jacobian(groups, fixed, experiments, dt, client)
 
     def fn(x, _):
-        r, jac = residuals_and_jacobian(x)
+        r, jac = evaluate(x)
         return r, (r, jac)
 
     verbose = _print_step if progress else False
     solver = optx.LevenbergMarquardt(rtol=1e-8, atol=1e-8, verbose=verbose)
-    sol = optx.least_squares(fn, solver, flat0, has_aux=True, max_steps=max_steps, throw=False)
+    sol = optx.least_squares(fn, solver, x0, has_aux=True, max_steps=max_steps, throw=False)
     theta = unravel(sol.value)
     # (r, J) from the solver's aux: those of the accepted point before its last step
     # (optimistix returns the aux one step behind), the solution to within the fit's
     # tolerances once it has converged (a Cauchy stop on a step below rtol, atol).
     r, jac = sol.aux
     rss = float(r @ r)
-    n, p = r.shape[0], flat0.shape[0]
+    n, p = r.shape[0], x0.shape[0]
     cov_theta = (rss / (n - p)) * np.linalg.inv(np.asarray(jac.T @ jac))
-    params = _from_theta(theta, fixed)
+    params = _from_theta(theta, _thaw(fixed))
     se_theta = unravel(jnp.sqrt(jnp.diag(jnp.asarray(cov_theta))))  # per group, as theta
     names, units, estimate, std = [], [], [], []
     for g in groups:
@@ -461,15 +660,13 @@ def _with_jacobian(residuals):
     linearisation is a product with the matrix J, so the compiled fit holds one
     forward-mode solve, and the (r, J) it returns as aux give the standard errors
     without another compiled solve."""
+    # jit: one trace, reused wherever the solver traces the residuals.
+    return _jacobian_as_derivative(jax.jit(_value_and_jacfwd(residuals)))
 
-    def twice(x):
-        r = residuals(x)
-        return r, r
 
-    @jax.jit  # one trace, reused wherever the solver traces the residuals
-    def both(x):
-        jac, r = jax.jacfwd(twice, has_aux=True)(x)
-        return r, jac
+def _jacobian_as_derivative(both):
+    """x -> both(x) = (r, J), with J as the derivative of r: the JVP is (J @ dx, 0), so a
+    caller's linearisation evaluates `both` once and never differentiates through it."""
 
     @jax.custom_jvp
     def residuals_and_jacobian(x):
@@ -522,16 +719,21 @@ def format_fit(fit: Fit, truth: dict | None = None, groups=GROUPS) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .cluster import add_cluster_arguments  # Dask only for the command line's cluster
+
     parser = ArgumentParser(
         prog="python -m tuning.identify",
         description="Least-squares identification of damping, added mass, payload mass and "
-        "current from a thruster test (simulated, or your CSV / NetCDF file).",
+        "current from one or more thruster tests (simulated, or your CSV / NetCDF files), "
+        "in this process or on a Dask cluster.",
     )
     parser.add_argument(
         "--data",
+        nargs="+",
         default=None,
-        help=f"measurements file (CSV or .nc) with columns {', '.join(COLUMNS)}; "
-        "default: simulate the test",
+        metavar="FILE",
+        help=f"measurement files (CSV or .nc), one experiment each, with columns "
+        f"{', '.join(COLUMNS)}; default: simulate one test",
     )
     parser.add_argument("--groups", nargs="+", default=list(GROUPS), choices=list(GROUPS))
     parser.add_argument(
@@ -548,18 +750,61 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="write the simulated test here (.csv, or .nc for NetCDF)",
     )
+    add_cluster_arguments(parser)
     return parser
 
 
+def _load_data_files(paths) -> list[Measurements]:
+    """--data: each file checked and loaded, in the order given; a ValueError names --data
+    and the file."""
+    experiments = []
+    for given in paths:
+        path = input_file("--data", given)
+        try:
+            experiments.append(load_measurements(path))
+        except (ValueError, OSError) as err:
+            # load_measurements names the file in its errors; an OSError names it too.
+            raise ValueError(f"--data: {err}") from None
+    return experiments
+
+
+def _experiments_text(count: int) -> str:
+    return f"{count} experiment's block" if count == 1 else f"{count} experiments' blocks"
+
+
+def _fit(experiments, groups, workers, scheduler) -> Fit:
+    """`identify` in this process, or with --workers / --scheduler on a Dask cluster."""
+    if workers is None and scheduler is None:
+        print(f"identify: {_experiments_text(len(experiments))} in this process")
+        return identify(experiments, groups)
+    from vesselsim.cli import enable_compilation_cache
+
+    from . import cluster
+
+    # Local workers keep their compiled blocks in vesselsim's cache, as the tuners' do.
+    with cluster.cluster_client(workers, scheduler, enable_compilation_cache()) as client:
+        count = cluster.worker_count(client)
+        where = f"{count} Dask worker{'s' if count != 1 else ''}"
+        where += f" of the scheduler at {scheduler}" if scheduler else " of a local cluster"
+        print(f"identify: {_experiments_text(len(experiments))} on {where}")
+        return identify(experiments, groups, client=client)
+
+
 def main(argv=None) -> int:
-    """The command line; every argument is checked before a model is built (ValueError
-    naming the option)."""
+    """The command line; every argument is checked before a model is built or a cluster
+    started (ValueError naming the option)."""
+    from .cluster import scheduler_argument, workers_argument
+
     args = build_parser().parse_args(argv)
     duration = number(
         "--duration", args.duration, low=DURATION_RANGE[0], high=DURATION_RANGE[1], unit="s"
     )
     noise_seed = check_seed("--seed", args.seed)
     groups = list(dict.fromkeys(args.groups))
+    workers = None if args.workers is None else workers_argument("--workers", args.workers)
+    scheduler = (
+        None if args.scheduler is None else scheduler_argument("--scheduler", args.scheduler)
+    )
     save = None
     if args.save_data is not None:
         if args.data is not None:
@@ -568,11 +813,7 @@ def main(argv=None) -> int:
         if save.suffix.lower() not in (".csv", ".nc"):
             raise ValueError(f"--save-data {str(save)!r} must end in .csv or .nc")
     if args.data is not None:
-        path = input_file("--data", args.data)
-        try:
-            data = load_measurements(path)
-        except (ValueError, OSError) as err:
-            raise ValueError(f"--data: {err}") from None
+        experiments = _load_data_files(args.data)
         truth = None
     else:
         print(
@@ -580,11 +821,16 @@ def main(argv=None) -> int:
             f"({'no noise' if args.no_noise else 'with measurement noise'})"
         )
         data = simulate_experiment(duration, noise=not args.no_noise, seed=noise_seed)
+        experiments = [data]
         truth = truth_parameters()
         if save is not None:
             print(f"  wrote {save_measurements(data, save)}")
-    print(f"identify: fitting {', '.join(groups)} to {data.t.shape[0]} samples")
-    fit = identify(data, groups)
+    samples = sum(one.t.shape[0] for one in experiments)
+    print(
+        f"identify: fitting {', '.join(groups)} to {samples} samples of "
+        f"{len(experiments)} experiment{'s' if len(experiments) > 1 else ''}"
+    )
+    fit = _fit(experiments, groups, workers, scheduler)
     print(format_fit(fit, truth, groups))
     if "payload" in groups:
         payload = identified_payload({"payload": fit.value("payload_mass")})

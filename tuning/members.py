@@ -296,6 +296,21 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
     return records
 
 
+def start_up(config: StudyConfig, member: dict) -> dict:
+    """Make this process ready for the study's chunks: build the case and compile (or
+    load) the chunk's solve by solving `member` once, its result thrown away. Returns
+    {"pid", "wall_s", "compile_s"}: the seconds it took and spent in JAX's compiler."""
+    import os
+
+    tick, compiled = time.perf_counter(), compile_seconds()
+    solve_members(config, [member] * config.chunk)
+    return {
+        "pid": os.getpid(),
+        "wall_s": time.perf_counter() - tick,
+        "compile_s": compile_seconds() - compiled,
+    }
+
+
 def series_dataset(record: dict, config: StudyConfig):
     """A record's time series as an xarray Dataset along `t_s` [s], with units, and the
     member's sea state and outcome as attributes."""

@@ -15,14 +15,16 @@ A sea state (Hs, Tp, direction) is **operable** when every seed stays inside the
 (max roll, max tension, max footprint): a lift goes ahead only if it is safe in all the
 wave trains sampled for that weather.
 
-How it runs: each member is a Dask task (`tuning.members.solve_members`) on a local
+How it runs: the members are Dask tasks (`tuning.members.solve_members`) on a local
 cluster of one single-threaded worker per CPU (`tuning.cluster`), or on the cluster of
-`--scheduler`. A worker compiles the solve once and reuses it for every member it runs.
-`--chunk N` makes a task a `vmap` of N members in lockstep instead (for accelerators; on
-CPU an adaptive solve in a vmap takes the smallest step of any member). Each member is
-written to the output folder the moment it finishes (`tuning.study_store`), so an
-interrupted study goes on with `--resume`; a member that fails is flagged with its reason
-and the others go on; a killed worker's members are run again by Dask.
+`--scheduler`. A worker compiles the solve once and reuses it for every task it runs.
+A task is a `vmap` of `--chunk` members (4 by default), the seeds of one sea state, which
+take much the same steps: a vmapped adaptive solve steps until its slowest member is
+done, but shares out the per-step overhead that bounds one member's solve on CPU
+(`CHUNK`). Each member is written to the output folder the moment it finishes
+(`tuning.study_store`), so an interrupted study goes on with `--resume`; a member that
+fails is flagged with its reason and the others go on; a killed worker's members are run
+again by Dask.
 
 Run: python -m tuning.monte_carlo --out results/monte-carlo  (--help for the grid)
 """
@@ -82,6 +84,12 @@ TENSION_LIMIT_MAX = 1e5  # kN
 FOOTPRINT_LIMIT_MAX = 1e3  # m
 
 DT = 0.5  # s: the save step of the statistics
+# Members per task. One member's solve on CPU is bound by its per-step overhead (1.1 ms a
+# step alone; a vmap of 4 steps in 1.9 ms, of 16 in 5 ms), which a vmap shares out; the
+# price is lockstep, each chunk stepping until its slowest member is done, small when the
+# chunk is the seeds of one sea state (`_chunks`). Measured on 16 members × 120 s, one
+# worker: 147 (1 a task), 208 (2), 287-299 (4), 249 (16, all in one) simulated s per s.
+CHUNK = 4
 RTOL = 1e-4  # the solver's tolerance (relative and absolute)
 #: The members' results and how they ran, in members.csv after the grid columns.
 MEMBER_COLUMNS = (*GRID_COLUMNS, *STATS, "steps", "ok", "reason")
@@ -124,8 +132,24 @@ def _members(grid, indices) -> list[dict]:
     return [{"index": int(i), **{c: grid[c][i].item() for c in GRID_COLUMNS}} for i in indices]
 
 
-def _chunks(indices, size):
-    return [indices[k : k + size] for k in range(0, len(indices), size)]
+def _chunks(grid, indices, size):
+    """`indices` in tasks of `size`, the seeds of one sea state side by side: members of
+    a vmapped chunk step in lockstep, at the smallest step of any, and seeds of one
+    (Hs, Tp, direction) take much the same steps (the grid's order mixes calm and rough
+    seas). The order depends on the grid alone, not on the cluster."""
+    ordered = sorted(
+        indices, key=lambda i: tuple(grid[c][i] for c in ("hs", "tp", "relative_deg", "seed"))
+    )
+    chunks = [ordered[k : k + size] for k in range(0, len(ordered), size)]
+    # The roughest seas first (they take the most steps: higher waves, more beam-on),
+    # so that no long task is left to the end while the other workers idle.
+    return sorted(chunks, key=lambda part: -max(_severity(grid, i) for i in part))
+
+
+def _severity(grid, i) -> float:
+    """A sea's expected cost, for the order of the tasks only: Hs [m] × (1 + |sin β|),
+    β the wave direction off the bow."""
+    return float(grid["hs"][i] * (1.0 + abs(np.sin(np.deg2rad(grid["relative_deg"][i])))))
 
 
 def run_monte_carlo(
@@ -151,7 +175,7 @@ def run_monte_carlo(
     bar = _progress(len(grid["seed"]), progress)
     records = []
     start = time.perf_counter()
-    for part in _chunks(list(range(len(grid["seed"]))), chunk):
+    for part in _chunks(grid, list(range(len(grid["seed"]))), chunk):
         records += solve_members(config, _members(grid, part))
         if bar is not None:
             bar.update(len(part))
@@ -200,11 +224,12 @@ def run_study(
     resumed = set(done)
     todo = [i for i in range(len(grid["seed"])) if i not in done]
     workers = worker_count(client)
+    startup = _start_up(client, config, _members(grid, todo[:1])) if todo else []
     bar = _progress(len(todo), progress)
     start = time.perf_counter()
     futures = {
         client.submit(solve_members, config, _members(grid, part), pure=False, retries=2): part
-        for part in _chunks(todo, config.chunk)
+        for part in _chunks(grid, todo, config.chunk)
     }
     for future in as_completed(futures):
         part = futures.pop(future)
@@ -239,17 +264,40 @@ def run_study(
     wall = time.perf_counter() - start
     if bar is not None:
         bar.close()
-    return _tables(grid, config, done, resumed, wall, workers)
+    return _tables(grid, config, done, resumed, wall, workers, startup)
 
 
-def _tables(grid, config: StudyConfig, records: dict, resumed: set, wall: float, workers: int):
+def _start_up(client, config: StudyConfig, first: list[dict]) -> list[dict]:
+    """`start_up` on every worker at once, each with the study's first member: the
+    workers build the case and compile side by side before the members are timed. A
+    worker that joins later (a restarted one) compiles in its first task instead."""
+    from .members import start_up
+
+    addresses = list(client.scheduler_info(n_workers=-1)["workers"])
+    futures = [
+        client.submit(start_up, config, first[0], workers=[a], pure=False) for a in addresses
+    ]
+    return client.gather(futures, errors="skip")
+
+
+def _tables(
+    grid,
+    config: StudyConfig,
+    records: dict,
+    resumed: set,
+    wall: float,
+    workers: int,
+    startup: list[dict] = (),
+):
     """(stats, info) of the study's records: stats as in `run_study`; info its figures:
 
-    - wall_time_s: from the first task's submission to the last result [s];
-    - compile_time_s: the longest any one process spent in JAX's compiler (the workers
-      compile side by side, so this is what compiling adds to the wall time) [s];
+    - startup_time_s: the longest any worker took to build the case and compile (or
+      load) the solve before the first member, the workers side by side [s];
+    - wall_time_s: from the first member's submission to the last result [s];
+    - compile_time_s: the longest any one process spent in JAX's compiler, at start-up
+      and in the members (a restarted worker compiles in its first member) [s];
     - aggregate_real_time_factor: simulated seconds of the members computed now over
-      (wall_time_s − compile_time_s);
+      wall_time_s less the longest compile of any process within it;
     - member_real_time_factor_median: a member's horizon over its own solve time,
       compile excluded, the median over the members computed now;
     - members, computed, resumed, failed, workers, chunk, the study's configuration,
@@ -264,11 +312,14 @@ def _tables(grid, config: StudyConfig, records: dict, resumed: set, wall: float,
     stats["wall_s"] = np.asarray([r["wall_s"] for r in ordered])
     stats["compile_s"] = np.asarray([r["compile_s"] for r in ordered])
     computed = [r for i, r in enumerate(ordered) if i not in resumed]
-    per_process = {}
+    within = {}  # compile seconds of each process while the members ran
     for r in computed:
-        per_process[r["pid"]] = per_process.get(r["pid"], 0.0) + r["compile_s"]
-    compile_s = max(per_process.values(), default=0.0)
-    stepping = wall - compile_s
+        within[r["pid"]] = within.get(r["pid"], 0.0) + r["compile_s"]
+    before = {s["pid"]: s["compile_s"] for s in startup}
+    compile_s = max(
+        (within.get(p, 0.0) + before.get(p, 0.0) for p in {*within, *before}), default=0.0
+    )
+    stepping = wall - max(within.values(), default=0.0)
     solve = [
         config.horizon / (r["wall_s"] - r["compile_s"])
         for r in computed
@@ -276,6 +327,7 @@ def _tables(grid, config: StudyConfig, records: dict, resumed: set, wall: float,
     ]
     info = {
         "workers": workers,
+        "startup_time_s": max((s["wall_s"] for s in startup), default=0.0),
         "wall_time_s": wall,
         "compile_time_s": compile_s,
         "aggregate_real_time_factor": (
@@ -518,9 +570,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--chunk",
         type=int,
-        default=1,
-        help=f"members per task, solved as one vmap in lockstep, in [1, {CHUNK_MAX}] (default 1: "
-        "on CPU a vmapped adaptive solve takes the smallest step of any member)",
+        default=CHUNK,
+        help=f"members per task, solved as one vmap in lockstep (the seeds of one sea state "
+        f"together), in [1, {CHUNK_MAX}] (default {CHUNK}, the fastest measured on CPU)",
     )
     add_cluster_arguments(parser)
     add_payload_argument(parser)
@@ -638,8 +690,9 @@ def main(argv=None) -> int:
     print(
         f"aggregate real-time factor {'-' if rate is None else f'{rate:.1f}'} "
         f"({info['computed']} members computed, {info['resumed']} resumed, on "
-        f"{info['workers']} workers); wall {info['wall_time_s']:.1f} s, compile "
-        f"{info['compile_time_s']:.1f} s; jax {info['jax']} on {info['backend']}"
+        f"{info['workers']} workers); start-up {info['startup_time_s']:.1f} s (compile "
+        f"{info['compile_time_s']:.1f} s), then {info['wall_time_s']:.1f} s for the members; "
+        f"jax {info['jax']} on {info['backend']}"
     )
     if info["failed"]:
         reasons = sorted(set(stats["reason"][~stats["ok"]]))

@@ -413,6 +413,7 @@ def _fake_study(client, grid, config, store=None, resume=False, **_):
         "failed": 0,
         "workers": 1,
         "chunk": config.chunk,
+        "startup_time_s": 1.0,
         "wall_time_s": 1.0,
         "compile_time_s": 0.0,
         "aggregate_real_time_factor": 1.0,
