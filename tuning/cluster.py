@@ -130,6 +130,10 @@ def local_cluster(workers: int, cache_dir: str | None = None):
         # A worker compiling a solve holds the GIL for seconds at a time; that is not a
         # hung worker.
         "distributed.scheduler.worker-ttl": "10 minutes",
+        # One task a worker at a time, the rest queued at the scheduler: a worker that
+        # finishes early takes the next task, so tasks run in the order submitted (the
+        # Monte Carlo's roughest seas first) and the workers finish together.
+        "distributed.scheduler.worker-saturation": 1.0,
         "distributed.admin.tick.limit": "1 minute",
     }
     with dask.config.set(config):

@@ -705,7 +705,12 @@ def main(argv=None) -> int:
         write_results(stats, info, rows, limits, tmp)
         # The member files stay with the results: a later --resume reads them.
         shutil.copy2(out / STUDY_FILE, tmp / STUDY_FILE)
-        shutil.copytree(out / MEMBERS_FOLDER, tmp / MEMBERS_FOLDER, dirs_exist_ok=True)
+        shutil.copytree(
+            out / MEMBERS_FOLDER,
+            tmp / MEMBERS_FOLDER,
+            dirs_exist_ok=True,
+            ignore=shutil.ignore_patterns("*.partial"),  # a killed run's half-written file
+        )
     names = written_files(out)
     files = [str(out / n) for n in names if not n.startswith(f"{MEMBERS_FOLDER}/")]
     count = len(names) - len(files)

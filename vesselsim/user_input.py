@@ -290,6 +290,9 @@ RUN_FILES = (
     "study.json",
     "members/*.json",
     "members/*.nc",
+    # What a killed study (SIGKILL, a lost machine) can leave of a member being written.
+    "members/.*.partial",
+    "members/*.nc.partial",
     "operability.csv",
     "operability.png",
 )
