@@ -141,7 +141,8 @@ def local_cluster(workers: int, cache_dir: str | None = None):
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            # Any free port: two studies side by side would warn over the default 8787.
+            dashboard_address=":0",
         )
         client = Client(cluster)
     client.register_plugin(WorkerSetup(cpus[:workers], cache_dir), name=WorkerSetup.name)
