@@ -346,6 +346,59 @@ def test_a_good_tune_dp_run_writes_the_gains_file_whole(tmp_path, monkeypatch, c
     assert seen["tune"][1]["dt"] == tune_dp.LOADED_DT
 
 
+@pytest.mark.parametrize("prog", ["tune_dp", "tune_crane"])
+def test_the_tuners_take_their_members_to_the_cluster_of_workers(
+    prog, tmp_path, monkeypatch, capsys
+):
+    seen = {}
+    module = MODULES[prog]
+
+    def tune(*args, **kwargs):
+        seen["client"] = kwargs["client"]
+        rows = [{"step": 0, "cost": 1.0, "terms": {}, "wall_s": 0.0}]
+        design = default_design() if prog == "tune_dp" else default_crane_design()
+        return TuningResult(design, design, rows, [])
+
+    def evaluate(designs, *args, **kwargs):
+        terms = {
+            "energy": 1.0,
+            "position": 1.0,
+            "heading": 1.0,
+            "thrust_rate": 1.0,
+            "setpoint": 1.0,
+            "tracking": 1.0,
+            "torque_rate": 1.0,
+        }
+        return {name: {"cost": 1.0, "terms": terms, "per_member": [1.0]} for name in designs}
+
+    class Client:
+        pass
+
+    opened = []
+
+    def fake_cluster_client(workers=None, scheduler=None, cache_dir=None):
+        import contextlib
+
+        @contextlib.contextmanager
+        def cm():
+            opened.append((workers, scheduler))
+            yield Client()
+
+        return cm()
+
+    monkeypatch.setattr(module, "tune", tune)
+    monkeypatch.setattr(module, "evaluate", evaluate)
+    monkeypatch.setattr(cluster, "cluster_client", fake_cluster_client)
+    monkeypatch.setattr(cluster, "worker_count", lambda client: 1)
+    out = tmp_path / "gains.json"
+    assert run_command(prog, module.main, ["--out", str(out), "--workers", "1"]) == 0
+    assert isinstance(seen["client"], Client) and opened == [(1, None)]
+    assert "members on a local cluster of 1 Dask workers" in capsys.readouterr().out
+    # Without --workers or --scheduler, the tuning runs here.
+    assert run_command(prog, module.main, ["--out", str(out)]) == 0
+    assert seen["client"] is None and len(opened) == 1
+
+
 def test_a_failed_gains_write_leaves_no_partial_file(tmp_path, monkeypatch, capsys):
     _fake_tuning(monkeypatch, {})
     out = tmp_path / "dp.json"
