@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import sys
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
@@ -122,6 +123,7 @@ def local_cluster(workers: int, cache_dir: str | None = None):
     from distributed import Client, LocalCluster
 
     cpus = available_cpus()
+    _quiet_resource_tracker()
     config = {
         "distributed.worker.multiprocessing-method": "spawn",
         # Set before the process starts: a spawned worker first imports this program's
@@ -147,6 +149,17 @@ def local_cluster(workers: int, cache_dir: str | None = None):
         client = Client(cluster)
     client.register_plugin(WorkerSetup(cpus[:workers], cache_dir), name=WorkerSetup.name)
     return client
+
+
+def _quiet_resource_tracker() -> None:
+    """Keep multiprocessing's resource tracker from warning of "leaked semaphore objects"
+    when an interrupted command ends at once (`vesselsim.user_input`'s SIGINT watcher):
+    the tracker frees the cluster's semaphores all the same. The tracker is a child
+    interpreter that takes this one's -W options, so the filter goes there before it
+    starts."""
+    option = "ignore::UserWarning:multiprocessing.resource_tracker"
+    if option not in sys.warnoptions:
+        sys.warnoptions.append(option)
 
 
 def connect(name: str, address: str):
