@@ -95,15 +95,13 @@ _crane_value_and_grad = jax.jit(
 
 
 def member_value_and_grad(theta, spec):
-    """((J, aux), ∂J/∂θ) of the one member `spec` at θ, as numpy, and the seconds it took.
+    """((J, aux), ∂J/∂θ) of the one member `spec` at θ, as numpy.
 
     Runs on a worker; aux holds the member's (1,)-shaped "cost", "terms" and "ok"."""
-    tick = time.perf_counter()
     batch = _cached(spec)
     theta = jax.tree_util.tree_map(jnp.asarray, theta)
     fn = _dp_value_and_grad if isinstance(spec, DPMember) else _crane_value_and_grad
-    out = jax.device_get(fn(theta, batch, spec.weights, spec.dt))
-    return out, time.perf_counter() - tick
+    return jax.device_get(fn(theta, batch, spec.weights, spec.dt))
 
 
 class MemberGradients:
@@ -113,7 +111,7 @@ class MemberGradients:
     J and ∂J/∂θ are the sums of the members' values and gradients, taken in member order,
     over the member count; aux = {"cost": (B,), "terms": {name: (B,)}, "ok": (B,)}, as the
     in-process batch cost's. `seconds` holds each call's wall time [s]. task: what runs
-    a member, task(θ, spec) -> (((J, aux), grad), seconds).
+    a member, task(θ, spec) -> ((J, aux), grad).
     """
 
     def __init__(self, client, members, task=None):
@@ -129,7 +127,7 @@ class MemberGradients:
             self.client.submit(self.task, theta, spec, pure=False, retries=2)
             for spec in self.members
         ]
-        results = [out for out, _ in self.client.gather(futures)]
+        results = self.client.gather(futures)
         self.seconds.append(time.perf_counter() - tick)
         return reduce_members(results)
 

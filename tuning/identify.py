@@ -793,7 +793,7 @@ def _fit(experiments, groups, workers, scheduler) -> Fit:
 def main(argv=None) -> int:
     """The command line; every argument is checked before a model is built or a cluster
     started (ValueError naming the option)."""
-    from .cluster import scheduler_argument, workers_argument
+    from .cluster import cluster_arguments
 
     args = build_parser().parse_args(argv)
     duration = number(
@@ -801,10 +801,7 @@ def main(argv=None) -> int:
     )
     noise_seed = check_seed("--seed", args.seed)
     groups = list(dict.fromkeys(args.groups))
-    workers = None if args.workers is None else workers_argument("--workers", args.workers)
-    scheduler = (
-        None if args.scheduler is None else scheduler_argument("--scheduler", args.scheduler)
-    )
+    workers, scheduler = cluster_arguments(args)
     save = None
     if args.save_data is not None:
         if args.data is not None:

@@ -59,10 +59,9 @@ from vesselsim.user_input import (
 
 from .cluster import (
     add_cluster_arguments,
+    cluster_arguments,
     cluster_client,
-    scheduler_argument,
     worker_count,
-    workers_argument,
 )
 from .members import GRID_COLUMNS, STATS, StudyConfig, solve_members
 from .scenarios import (
@@ -643,10 +642,7 @@ def main(argv=None) -> int:
     payload_mass = number(
         "--payload-mass", args.payload_mass, low=0.0, high=PAYLOAD_MASS_MAX, unit="kg"
     )
-    workers = None if args.workers is None else workers_argument("--workers", args.workers)
-    scheduler = (
-        None if args.scheduler is None else scheduler_argument("--scheduler", args.scheduler)
-    )
+    workers, scheduler = cluster_arguments(args)
     limits = Limits(
         number(
             "--max-roll", args.max_roll, low=0.0, low_open=True, high=ROLL_LIMIT_MAX, unit="deg"

@@ -21,7 +21,7 @@ def quadratic_member(theta, spec):
         "terms": {k: np.array([t]) for k, t in terms.items()},
         "ok": np.array([True]),
     }
-    return ((np.asarray(cost), aux), grad), 0.0
+    return (np.asarray(cost), aux), grad
 
 
 SPECS = [(1.0 + 0.1 * i, 0.3 * i) for i in range(7)]
@@ -61,7 +61,7 @@ def test_one_worker_and_two_give_the_same_bits(clients):
 
 def test_the_sum_is_taken_in_member_order():
     # Floating-point addition is not associative: 1e16 + 1 − 1e16 is 0 in this order.
-    results = [quadratic_member({"a": np.zeros(1)}, (w, 0.0))[0] for w in (1.0, 1.0, 1.0)]
+    results = [quadratic_member({"a": np.zeros(1)}, (w, 0.0)) for w in (1.0, 1.0, 1.0)]
     values = [1e16, 1.0, -1e16]
     results = [((np.asarray(v), r[0][1]), r[1]) for v, r in zip(values, results, strict=True)]
     (cost, _), _ = reduce_members(results)
