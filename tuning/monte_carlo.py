@@ -63,7 +63,7 @@ from .cluster import (
     cluster_client,
     worker_count,
 )
-from .members import GRID_COLUMNS, STATS, StudyConfig, solve_members
+from .members import GRID_COLUMNS, OUTCOME_COLUMNS, STATS, StudyConfig, solve_members
 from .scenarios import (
     HORIZON_MAX,
     PAYLOAD_MASS_MAX,
@@ -91,7 +91,7 @@ DT = 0.5  # s: the save step of the statistics
 CHUNK = 4
 RTOL = 1e-4  # the solver's tolerance (relative and absolute)
 #: The members' results and how they ran, in members.csv after the grid columns.
-MEMBER_COLUMNS = (*GRID_COLUMNS, *STATS, "steps", "ok", "reason")
+MEMBER_COLUMNS = (*GRID_COLUMNS, *STATS, *OUTCOME_COLUMNS)
 # Unflagged members of earlier outputs lack these; a hand-made table may too.
 _DEFAULTS = {"steps": 0, "reason": ""}
 
