@@ -18,8 +18,9 @@ DT = 0.5
 T = 121  # 60 s
 
 
-def _run(loaded: bool, seed: int, yaw_noise: float = 0.0):
-    """A synthetic `ClosedLoopRun` look-alike: distinct random signals, plausible poses."""
+def _run(loaded: bool, seed: int, yaw_noise: float = 0.0, wind: bool = False):
+    """A synthetic `ClosedLoopRun` look-alike: distinct random signals, plausible poses;
+    with `wind`, a 12 m/s gusty wind's signals and the DP's feed-forward against it."""
     rng = np.random.default_rng(seed)
     t = np.arange(T) * DT
     q = np.zeros((T, 9))
@@ -54,6 +55,11 @@ def _run(loaded: bool, seed: int, yaw_noise: float = 0.0):
         tip_force=tip_force,
         tension=tension,
     )
+    if wind:
+        signals.wind_speed = 12.0 + rng.standard_normal(T)
+        signals.wind_force = np.array([-50e3, 120e3, 2e6]) + 5e3 * rng.standard_normal((T, 3))
+        signals.wind_feedforward = -0.9 * signals.wind_force
+        signals.measured_wind = np.tile([-6.0, -10.4], (T, 1))
     power = np.sum(np.abs(signals.power), axis=1)
     energy = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * DT)])
     state = SimpleNamespace(
@@ -62,9 +68,9 @@ def _run(loaded: bool, seed: int, yaw_noise: float = 0.0):
     return SimpleNamespace(t=t, state=state, signals=signals, num_steps=np.array(T))
 
 
-def _result(cases=("loaded", "unloaded")) -> CaseStudyResult:
+def _result(cases=("loaded", "unloaded"), wind: bool = False) -> CaseStudyResult:
     runs = {
-        c: _run(c == "loaded", seed=i, yaw_noise=1e-3 if c == "loaded" else 0.0)
+        c: _run(c == "loaded", seed=i, yaw_noise=1e-3 if c == "loaded" else 0.0, wind=wind)
         for i, c in enumerate(cases)
     }
     # The loaded case follows the unloaded closely, as in the paper: same N, E, ψ plus a
@@ -180,6 +186,45 @@ def test_summary_json_round_trips(tmp_path, no_figures):
     ]
 
 
+def test_a_run_with_a_wind_writes_it_and_its_figure_and_one_without_has_neither(
+    tmp_path, monkeypatch
+):
+    # Only the wind figure is drawn: the others are the report test's.
+    monkeypatch.setattr(figures, "_DRAW", {"fig_wind": figures.figure_wind})
+    windy = _result(wind=True)
+    paths = io.write_results(windy, tmp_path / "wind")
+    assert paths["fig_wind"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "](fig_wind.png)" in paths["report"].read_text()
+    assert windy.summary["loaded"]["wind_speed_mean_m_s"] == pytest.approx(12.0, abs=0.5)
+    with xr.open_dataset(paths["results"], engine="h5netcdf") as ds:
+        assert ds["wind_speed"].dims == ("case", "time")
+        assert ds["wind_speed"].attrs["units"] == "m s-1"
+        assert ds["wind_force"].dims == ("case", "time", "dp_body")
+        assert ds["wind_force"].attrs["units"] == "N, N, N m"
+        assert "body axes" in ds["wind_force"].attrs["long_name"]
+        assert ds["wind_feedforward"].dims == ("case", "time", "dp_body")
+        assert ds["measured_wind"].dims == ("case", "time", "horizontal")
+        assert list(ds["horizontal"].values) == ["N", "E"]
+        assert ds["measured_wind"].attrs["units"] == "m s-1"
+        for i, case in enumerate(["loaded", "unloaded"]):
+            s = windy.runs[case].signals
+            np.testing.assert_array_equal(ds["wind_speed"].values[i], s.wind_speed)
+            np.testing.assert_array_equal(ds["wind_force"].values[i], s.wind_force)
+            np.testing.assert_array_equal(ds["wind_feedforward"].values[i], s.wind_feedforward)
+            np.testing.assert_array_equal(ds["measured_wind"].values[i], s.measured_wind)
+
+    calm = _result()
+    assert set(figures.skipped_figures(calm)) == {"fig_wind"}
+    paths = io.write_results(calm, tmp_path / "calm")
+    assert "fig_wind" not in paths and not (tmp_path / "calm" / "fig_wind.png").exists()
+    assert "not drawn: the run has no wind" in paths["report"].read_text()
+    assert "wind_speed_mean_m_s" not in calm.summary["loaded"]
+    with xr.open_dataset(paths["results"], engine="h5netcdf") as ds:
+        for name in ("wind_speed", "wind_force", "wind_feedforward", "measured_wind"):
+            assert name not in ds, name
+        assert "horizontal" not in ds.coords
+
+
 def test_time_grids_must_match():
     result = _result()
     result.runs["unloaded"].t = result.runs["unloaded"].t + 1.0
@@ -222,7 +267,7 @@ def test_interrupted_figures_leave_no_results(tmp_path, monkeypatch):
 
 
 def test_report_has_table_figures_and_one_line_per_finding(tmp_path):
-    result = _result()
+    result = _result(wind=True)  # every figure drawn, the wind's too
     paths = io.write_results(result, tmp_path)
     report = paths["report"].read_text()
     assert "| metric | loaded | unloaded |" in report
@@ -325,7 +370,7 @@ def test_single_case_says_the_comparison_needs_both(tmp_path):
     compared = [f for f in findings if f["finding"] != "Faster than real time"]
     assert all(f["verdict"] == "not compared" for f in compared)
     assert all("needs both cases" in f["why"] for f in compared)
-    assert set(figures.skipped_figures(result)) == {"fig18_differences"}
+    assert set(figures.skipped_figures(result)) == {"fig18_differences", "fig_wind"}
     paths = io.write_results(result, tmp_path)
     assert "fig18_differences" not in paths and "fig21_wire_shape" in paths
     report = paths["report"].read_text()
@@ -340,6 +385,7 @@ def test_unloaded_only_skips_the_wire_figures():
         "fig18_differences",
         "fig20_tension",
         "fig21_wire_shape",
+        "fig_wind",
     }
 
 

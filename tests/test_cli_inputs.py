@@ -25,7 +25,7 @@ from vesselsim.hydro.sea import (
     steepness_limit,
 )
 from vesselsim.simulate import SimulationError
-from vesselsim.studies import case_study, dp_runs
+from vesselsim.studies import case_study, dp_runs, lowering
 
 
 @pytest.fixture
@@ -38,6 +38,7 @@ def nothing_runs(monkeypatch):
     monkeypatch.setattr(case_study, "run_case_study", reached)
     monkeypatch.setattr(dp_runs, "run_station_keeping", reached)
     monkeypatch.setattr(dp_runs, "run_manoeuvre", reached)
+    monkeypatch.setattr(lowering, "run_lowering", reached)
     monkeypatch.setattr(cli, "run_demo", reached)
 
 
@@ -105,6 +106,18 @@ CASE_ONLY = [
     (["--wetted", "sides"], "--wetted"),
     (["--unknown-option"], "--unknown-option"),
 ]
+SPEED_RANGE = "--wind-speed must be finite and in [0, 70] m/s"
+WIND = [
+    (["--wind-speed", "-1"], SPEED_RANGE),
+    (["--wind-speed", "nan"], SPEED_RANGE),
+    (["--wind-speed", "inf"], SPEED_RANGE),
+    (["--wind-speed", "80"], SPEED_RANGE),
+    (["--wind-speed", "abc"], "--wind-speed"),
+    (["--wind-speed", "12", "--wind-from", "nan"], "--wind-from must be finite"),
+    (["--wind-speed", "12", "--wind-from=-inf"], "--wind-from must be finite"),
+    (["--wind-from", "nan"], "--wind-from must be finite"),
+]
+WIND_COMMANDS = ["case-study", "station-keeping", "manoeuvre", "lowering"]
 DEMO = [
     (["--duration", "nan"], "--duration"),
     (["--duration", "inf"], "--duration"),
@@ -113,6 +126,7 @@ DEMO = [
 CASES = (
     [(cmd, argv, name) for cmd in SIMULATIONS for argv, name in COMMON]
     + [("case-study", argv, name) for argv, name in CASE_ONLY]
+    + [(cmd, argv, name) for cmd in WIND_COMMANDS for argv, name in WIND]
     + [("demo", argv, name) for argv, name in DEMO]
 )
 
@@ -289,6 +303,96 @@ def test_dp_commands_pass_the_sea_state_on(command, monkeypatch, tmp_path):
     argv += ["--heading", "45", "--out", str(tmp_path / "o")]
     assert ui.run_command("vesselsim", cli.main, argv) == ui.EXIT_SOLVE
     assert seen == dict(duration=30.0, seed=7, hs=2.5, tp=9.0, waves_from=45.0)
+
+
+# --- The wind -------------------------------------------------------------------------------
+
+#: command -> (the module of its run, the run's name)
+RUNS = {
+    "case-study": (case_study, "run_case_study"),
+    "station-keeping": (dp_runs, "run_station_keeping"),
+    "manoeuvre": (dp_runs, "run_manoeuvre"),
+    "lowering": (lowering, "run_lowering"),
+}
+
+
+def _wind_run(command, argv, monkeypatch, tmp_path, capsys):
+    """(the run's keyword arguments, the command's first line) of `command argv`, stopped
+    at its run."""
+    seen = {}
+
+    def stop(*args, **kwargs):
+        seen.update(kwargs)
+        raise SimulationError("stopped here")
+
+    monkeypatch.setattr(*RUNS[command], stop)
+    argv = [command, *argv, "--duration", "20", "--out", str(tmp_path / command)]
+    if command == "lowering":
+        argv.remove("--duration"), argv.remove("20")
+    assert ui.run_command("vesselsim", cli.main, argv) == ui.EXIT_SOLVE
+    return seen, capsys.readouterr().out.splitlines()[0]
+
+
+@pytest.mark.parametrize("command", list(RUNS))
+def test_the_wind_from_is_wrapped_and_reaches_the_run(command, monkeypatch, tmp_path, capsys):
+    argv = ["--wind-speed", "12", "--wind-from", "-90"]
+    seen, first = _wind_run(command, argv, monkeypatch, tmp_path, capsys)
+    assert "wind 12 m/s from 270° (gusts, DP feed-forward on)" in first, first
+    assert {k: seen[k] for k in ("wind_speed", "wind_from_deg", "wind_feedforward", "gusts")} == (
+        dict(wind_speed=12.0, wind_from_deg=270.0, wind_feedforward=True, gusts=True)
+    )
+    # Without --wind-from the wind comes from where the waves do, wrapped the same way.
+    argv = ["--wind-speed", "5", "--waves-from", "-45", "--no-wind-feedforward", "--no-gusts"]
+    seen, first = _wind_run(command, argv, monkeypatch, tmp_path, capsys)
+    assert "wind 5 m/s from 315° (no gusts, DP feed-forward off)" in first, first
+    assert seen["wind_from_deg"] == 315.0
+    assert seen["wind_feedforward"] is False and seen["gusts"] is False
+    # No wind (the default): the run gets the library's defaults, and says so.
+    seen, first = _wind_run(command, ["--wind-from", "30"], monkeypatch, tmp_path, capsys)
+    assert first.endswith("; no wind"), first
+    assert not {"wind_speed", "wind_from_deg", "wind_feedforward", "gusts"} & set(seen)
+
+
+@pytest.mark.parametrize("feedforward", [True, False])
+def test_a_gains_files_dp_gets_the_wind_feedforward_as_asked(
+    feedforward, monkeypatch, tmp_path, capsys
+):
+    from vesselsim.control.design import default_design, save_gains
+
+    gains = save_gains(default_design(), tmp_path / "gains.json", 8.0)
+    argv = ["--wind-speed", "12", "--gains", str(gains)]
+    argv += [] if feedforward else ["--no-wind-feedforward"]
+    seen, _ = _wind_run("case-study", argv, monkeypatch, tmp_path, capsys)
+    assert (seen["dp"].wind is not None) is feedforward
+
+
+def test_the_wind_options_parse_and_wrap_without_a_run():
+    parser = cli.build_parser()
+    args = parser.parse_args(["case-study", "--wind-speed", "12", "--wind-from", "-90"])
+    cli._check_wind_arguments(args)
+    assert cli._wind_from(args) == 270.0
+    assert (args.wind_feedforward, args.gusts) == (True, True)
+    for deg, wrapped in ((720.0, 0.0), (-1e-20, 0.0), (359.5, 359.5), (-370.0, 350.0)):
+        assert cli._compass(deg) == wrapped
+    args = parser.parse_args(["lowering", "--heading", "400", "--wind-speed", "3"])
+    assert cli._wind_from(args) == 40.0
+    args = parser.parse_args(["manoeuvre", "--no-wind-feedforward", "--no-gusts"])
+    assert (args.wind_speed, args.wind_from, args.wind_feedforward, args.gusts) == (
+        0.0,
+        None,
+        False,
+        False,
+    )
+    assert cli._wind_keywords(args) == {}
+
+
+def test_the_library_refuses_a_bad_wind_by_name():
+    with pytest.raises(ValueError, match="^wind_speed must be"):
+        case_study.run_case_study("unloaded", duration=1.0, wind_speed=-1.0)
+    with pytest.raises(ValueError, match="^wind_from_deg must be finite"):
+        case_study.run_case_study("unloaded", duration=1.0, wind_speed=5.0, wind_from_deg=np.nan)
+    with pytest.raises(ValueError, match="^wind_speed must be"):
+        lowering.run_lowering(wind_speed=np.nan, progress=False)
 
 
 def test_a_case_name_is_not_split_into_letters(monkeypatch):

@@ -1,8 +1,9 @@
 """One Monte Carlo task: a chunk of sea-state members of the loaded lift, solved in one
 compiled program on whatever process runs it (a Dask worker, or this one).
 
-A member is one sea state (seed, Hs, Tp, wave direction relative to the bow) of the loaded
-case. `solve_members(config, members)` builds the case once per process and
+A member is one sea state (seed, Hs, Tp, wave direction relative to the bow) and wind
+(mean speed at 10 m, direction relative to the bow) of the loaded case.
+`solve_members(config, members)` builds the case once per process and
 `StudyConfig` (`_prepared`, cached), solves the chunk as one `vmap` of one IMEX solve (a
 chunk of one on CPU: an adaptive solve in a vmap takes the smallest step of any member),
 and returns one record per member: its window statistics (`STATS`), step count, whether
@@ -22,12 +23,14 @@ import time
 from dataclasses import asdict, dataclass
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from vesselsim.constants import GRAVITY
 from vesselsim.control.crane import default_crane_controller
+from vesselsim.control.wind_feedforward import measured_wind
 from vesselsim.programs import stored_program
 from vesselsim.reference import (
     PAYLOAD_MASS,
@@ -59,7 +62,7 @@ STATS = {
 SCENARIOS = ("lift", "lowering")
 SLACK_FRACTION = 0.1  # DNV-RP-H103's slack-sling line, of the weight in air
 START_HEIGHT = 5.0  # m: a lowering's payload starts this far above the calm surface
-GRID_COLUMNS = ("seed", "hs", "tp", "relative_deg")
+GRID_COLUMNS = ("seed", "hs", "tp", "relative_deg", "wind_speed", "wind_relative_deg")
 #: A member's time series at the save times (`StudyConfig.series`), with their meaning.
 SERIES = {
     "north_m": "north position [m]",
@@ -100,6 +103,8 @@ class StudyConfig:
     depth: float = 30.0  # lowering: the payload's set depth [m]
     speed: float = 0.5  # lowering: the payout speed [m/s]
     ahc: bool = True  # lowering: heave compensation on
+    wind: bool = False  # the members carry a wind (else their wind_speed is 0 and ignored)
+    wind_feedforward: bool = True  # with a wind: the DP feeds it forward
 
     def __post_init__(self):
         if self.scenario not in SCENARIOS:
@@ -119,13 +124,13 @@ class StudyConfig:
         return asdict(self)
 
 
-def setup(payload_mass: float = PAYLOAD_MASS, wetted: str = "bottom"):
+def setup(payload_mass: float = PAYLOAD_MASS, wetted: str = "bottom", wind_feedforward=False):
     """The loaded case of the case study with a payload of dry mass `payload_mass` [kg]
     (the reference 100 t by default) and the waves on the `wetted` surface: (model, DP
-    controller, crane controller, initial state)."""
+    controller, crane controller, initial state); `wind_feedforward`: the DP's."""
     payload = reference_payload(payload_mass)
     model = reference_model(wire=reference_wire(payload=payload), wetted=wetted)
-    ctrl = default_dp_controller()
+    ctrl = default_dp_controller(wind_feedforward=wind_feedforward)
     q0 = initial_closed_loop_state(
         reference_model(wire=reference_wire(attached=0.0, payload=payload), wetted=wetted), ctrl
     ).q
@@ -134,7 +139,7 @@ def setup(payload_mass: float = PAYLOAD_MASS, wetted: str = "bottom"):
     return model, ctrl, crane, state0
 
 
-def lowering_setup(payload_mass, depth, speed, ahc, wetted="bottom"):
+def lowering_setup(payload_mass, depth, speed, ahc, wetted="bottom", wind_feedforward=False):
     """The lowering of `vesselsim.studies.lowering` (the payload `START_HEIGHT` above the
     surface, down to `depth` [m] at `speed` [m/s]): (model, DP, crane, initial state,
     winch loop, static top tension at depth [N], slack-sling line [N])."""
@@ -145,7 +150,7 @@ def lowering_setup(payload_mass, depth, speed, ahc, wetted="bottom"):
     from vesselsim.system import WinchLoop, with_winch_at_rest
     from vesselsim.winch import WinchParams
 
-    ctrl = default_dp_controller()
+    ctrl = default_dp_controller(wind_feedforward=wind_feedforward)
     start, target = lowering.lowering_lengths(depth, START_HEIGHT, payload_mass, ctrl)
     payload = reference_payload(payload_mass)
     model = reference_model(
@@ -166,15 +171,17 @@ def lowering_setup(payload_mass, depth, speed, ahc, wetted="bottom"):
 
 
 @functools.lru_cache(maxsize=4)
-def _prepared(horizon, dt, rtol, payload_mass, wetted, scenario="lift", lowering=None):
+def _prepared(
+    horizon, dt, rtol, payload_mass, wetted, scenario="lift", lowering=None, feedforward=False
+):
     """The case, solver and save times of a study, built once per process; lowering:
-    (depth, speed, ahc) of a lowering scenario."""
+    (depth, speed, ahc) of a lowering scenario; feedforward: the DP's wind feed-forward."""
     if scenario == "lowering":
         model, ctrl, crane, state0, winch, static, slack = lowering_setup(
-            payload_mass, *lowering, wetted
+            payload_mass, *lowering, wetted, feedforward
         )
     else:
-        model, ctrl, crane, state0 = setup(payload_mass, wetted)
+        model, ctrl, crane, state0 = setup(payload_mass, wetted, feedforward)
         winch = None
         wire = model.wire
         static = float(
@@ -189,11 +196,15 @@ def _prepared(horizon, dt, rtol, payload_mass, wetted, scenario="lift", lowering
     return args, float(ctrl.start[2]), default_solver(model, rtol), ts, lines
 
 
-def environments(columns, heading_rad: float):
-    """The stacked `Environment`s of members given as grid columns (B,) each."""
+def environments(columns, heading_rad: float, wind: bool = False):
+    """The stacked `Environment`s of members given as grid columns (B,) each; with `wind`,
+    each member's NPD wind (gusts from its seed), else none."""
+    heading = float(np.rad2deg(heading_rad))
     envs = [
-        reference_environment(int(s), h, t, float(np.rad2deg(heading_rad)) + r)
-        for s, h, t, r in zip(*(columns[c] for c in GRID_COLUMNS), strict=True)
+        reference_environment(
+            int(s), h, t, heading + r, ws if wind else None, heading + wr if wind else None
+        )
+        for s, h, t, r, ws, wr in zip(*(columns[c] for c in GRID_COLUMNS), strict=True)
     ]
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *envs)
 
@@ -207,11 +218,17 @@ def _chunk_stats(
     lines: (2,) the static top tension and the slack-sling line [N]."""
 
     def one(env):
+        start = state0
+        if ctrl.wind is not None:
+            # The anemometer's filter starts on its reading (`initial_closed_loop_state`).
+            start = eqx.tree_at(
+                lambda s: s.wind_filter, state0, measured_wind(ctrl.wind, env.wind, ts[0])
+            )
         run = solve_closed_loop(
             model,
             env,
             ctrl,
-            state0,
+            start,
             ts,
             crane,
             solver=solver,
@@ -331,6 +348,7 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
             config.wetted,
             config.scenario,
             (config.depth, config.speed, config.ahc) if config.scenario == "lowering" else None,
+            config.wind and config.wind_feedforward,
         )
         if n < config.chunk:  # pad to the compiled size
             columns = {
@@ -341,7 +359,7 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
         stats, steps, result, finite, series = jax.device_get(
             chunk_stats(
                 model,
-                environments(columns, heading),
+                environments(columns, heading, config.wind),
                 ctrl,
                 state0,
                 crane,

@@ -15,6 +15,13 @@ A sea state (Hs, Tp, direction) is **operable** when every seed stays inside the
 (max roll, max tension, max footprint): a lift goes ahead only if it is safe in all the
 wave trains sampled for that weather.
 
+Wind (`--wind-speed`, a grid axis of NPD mean speeds at 10 m, gusts from each member's
+seed) comes from the waves' direction unless `--wind-relative` makes its direction an
+axis of its own. A grid of several wind speeds is also a **DP capability** study after
+DNV-ST-0111's idea: per wind direction, the largest wind speed at which every member at
+that speed and at every lower one keeps its footprint within `--max-footprint`, drawn as
+a polar plot (capability.csv, capability.png).
+
 How it runs: the members are Dask tasks (`tuning.members.solve_members`) on a local
 cluster of one single-threaded worker per CPU (`tuning.cluster`), or on the cluster of
 `--scheduler`. A worker compiles the solve once and reuses it for every task it runs.
@@ -84,6 +91,7 @@ from .study_store import MEMBERS_FOLDER, STUDY_FILE, MemberStore
 HS_RANGE = (0.0, 20.0)  # m: significant wave height
 TP_RANGE = (2.0, 30.0)  # s: peak period
 RELATIVE_MAX = 360.0  # deg: wave direction relative to the bow, either sense
+WIND_SPEED_MAX = 70.0  # m/s: beyond the strongest gusts of a tropical storm
 CHUNK_MAX = 4096  # members per task (one vmapped solve)
 MEMBERS_MAX = 100_000  # sea states (seeds x Hs x Tp x directions) in one run
 ROLL_LIMIT_MAX = 90.0  # deg
@@ -119,21 +127,49 @@ class Limits:
                 raise ValueError(f"limit {name} must be a finite number > 0, got {value}")
 
 
-def sea_grid(seeds=(0, 1), hs=(1.0, 2.0), tp=(6.0, 8.0, 10.0), relative_deg=(0.0, 45.0, 90.0)):
+def sea_grid(
+    seeds=(0, 1),
+    hs=(1.0, 2.0),
+    tp=(6.0, 8.0, 10.0),
+    relative_deg=(0.0, 45.0, 90.0),
+    wind_speed=(0.0,),
+    wind_relative_deg=None,
+):
     """All combinations, as a dict of (B,) arrays: seed, hs [m], tp [s], relative_deg
-    (waves from, relative to the bow [deg]: 0 head seas, 90 beam seas)."""
+    (waves from, relative to the bow [deg]: 0 head seas, 90 beam seas), wind_speed (mean
+    at 10 m [m/s]) and wind_relative_deg (wind from, relative to the bow [deg]; None: from
+    the waves' direction, no axis of its own)."""
     seeds = [int(s) for s in np.atleast_1d(seeds)]
-    values = {"hs": hs, "tp": tp, "relative_deg": relative_deg}
+    values = {"hs": hs, "tp": tp, "relative_deg": relative_deg, "wind_speed": wind_speed}
     values = {k: [float(x) for x in np.atleast_1d(v)] for k, v in values.items()}
+    if any(u < 0 or not np.isfinite(u) for u in values["wind_speed"]):
+        raise ValueError(f"wind_speed must be >= 0 m/s, got {values['wind_speed']}")
     if any(h < 0 or not np.isfinite(h) for h in values["hs"]):
         raise ValueError(f"hs must be >= 0 m, got {values['hs']}")
     if any(t < 2.0 or not np.isfinite(t) for t in values["tp"]):
         raise ValueError(f"tp must be >= 2 s, got {values['tp']}")
     if len(seeds) == 0 or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct and at least one, got {seeds}")
-    rows = list(itertools.product(seeds, values["hs"], values["tp"], values["relative_deg"]))
+    winds = (
+        [None]
+        if wind_relative_deg is None
+        else [float(x) for x in np.atleast_1d(wind_relative_deg)]
+    )
+    rows = [
+        (s, h, t, r, u, r if w is None else w)
+        for s, h, t, r, u, w in itertools.product(
+            seeds, values["hs"], values["tp"], values["relative_deg"], values["wind_speed"], winds
+        )
+    ]
     cols = np.array(rows, dtype=float).T
-    return {"seed": cols[0].astype(int), "hs": cols[1], "tp": cols[2], "relative_deg": cols[3]}
+    return {
+        "seed": cols[0].astype(int),
+        "hs": cols[1],
+        "tp": cols[2],
+        "relative_deg": cols[3],
+        "wind_speed": cols[4],
+        "wind_relative_deg": cols[5],
+    }
 
 
 def _members(grid, indices) -> list[dict]:
@@ -146,7 +182,11 @@ def _chunks(grid, indices, size):
     (Hs, Tp, direction) take much the same steps (the grid's order mixes calm and rough
     seas). The order depends on the grid alone, not on the cluster."""
     ordered = sorted(
-        indices, key=lambda i: tuple(grid[c][i] for c in ("hs", "tp", "relative_deg", "seed"))
+        indices,
+        key=lambda i: tuple(
+            grid[c][i]
+            for c in ("hs", "tp", "relative_deg", "wind_speed", "wind_relative_deg", "seed")
+        ),
     )
     chunks = [ordered[k : k + size] for k in range(0, len(ordered), size)]
     # The roughest seas first (they take the most steps: higher waves, more beam-on),
@@ -156,8 +196,9 @@ def _chunks(grid, indices, size):
 
 def _severity(grid, i) -> float:
     """A sea's expected cost, for the order of the tasks only: Hs [m] × (1 + |sin β|),
-    β the wave direction off the bow."""
-    return float(grid["hs"][i] * (1.0 + abs(np.sin(np.deg2rad(grid["relative_deg"][i])))))
+    β the wave direction off the bow, plus the wind speed [m/s] over 10."""
+    waves = grid["hs"][i] * (1.0 + abs(np.sin(np.deg2rad(grid["relative_deg"][i]))))
+    return float(waves + grid["wind_speed"][i] / 10.0)
 
 
 def run_monte_carlo(
@@ -170,16 +211,29 @@ def run_monte_carlo(
     progress: bool = True,
     payload_mass: float = PAYLOAD_MASS,
     wetted: str = "bottom",
+    wind_feedforward: bool = True,
 ):
     """Simulate every member of `grid` (from `sea_grid`) in this process, in vmap chunks of
     `chunk` (at most the grid's size), with a payload of `payload_mass` [kg] on the wire
     and the waves on the `wetted` surface ("bottom", the paper's, or "hull", the whole
-    wetted box). `run_study` runs the same members on a cluster.
+    wetted box). A grid with any wind speed above 0 gives every member its wind, which
+    the DP feeds forward unless `wind_feedforward` is False. `run_study` runs the same
+    members on a cluster.
 
     Returns (stats, info) as `run_study`'s.
     """
     chunk = min(chunk, len(grid["seed"]))
-    config = StudyConfig(horizon, settle, dt, rtol, float(payload_mass), wetted, chunk)
+    config = StudyConfig(
+        horizon,
+        settle,
+        dt,
+        rtol,
+        float(payload_mass),
+        wetted,
+        chunk,
+        wind=has_wind(grid),
+        wind_feedforward=wind_feedforward,
+    )
     bar = _progress(len(grid["seed"]), progress)
     records = []
     start = time.perf_counter()
@@ -191,6 +245,11 @@ def run_monte_carlo(
     if bar is not None:
         bar.close()
     return _tables(grid, config, {r["index"]: r for r in records}, set(), wall, workers=1)
+
+
+def has_wind(grid) -> bool:
+    """Whether any member of `grid` has a wind."""
+    return bool(np.any(np.asarray(grid["wind_speed"]) > 0.0))
 
 
 def _progress(total, show):
@@ -371,6 +430,8 @@ def _tables(
         "rtol": config.rtol,
         "payload_mass_kg": config.payload_mass,
         "wetted": config.wetted,
+        "wind": config.wind,
+        "wind_feedforward": config.wind and config.wind_feedforward,
         "steps_max": int(np.max(stats["steps"])) if len(ordered) else 0,
         "jax": jax.__version__,
         "backend": ",".join(sorted({r["backend"] for r in computed if r["backend"]})) or "-",
@@ -381,12 +442,17 @@ def _tables(
 def operability(stats, limits: Limits):
     """Per sea state (Hs, Tp, direction): the worst seed's figures and whether every seed
     is inside the limits. Returns a list of dict rows."""
-    keys = sorted(
-        {(h, t, r) for h, t, r in zip(stats["hs"], stats["tp"], stats["relative_deg"], strict=True)}
-    )
+    names = ("hs", "tp", "relative_deg", "wind_speed", "wind_relative_deg")
+    keys = sorted({tuple(row) for row in zip(*(stats[c] for c in names), strict=True)})
     rows = []
-    for h, t, r in keys:
-        sel = (stats["hs"] == h) & (stats["tp"] == t) & (stats["relative_deg"] == r)
+    for h, t, r, u, w in keys:
+        sel = (
+            (stats["hs"] == h)
+            & (stats["tp"] == t)
+            & (stats["relative_deg"] == r)
+            & (stats["wind_speed"] == u)
+            & (stats["wind_relative_deg"] == w)
+        )
         worst = {
             "max_roll_deg": float(np.max(stats["max_roll_deg"][sel])),
             "max_tension_kn": float(np.max(stats["max_tension_kn"][sel])),
@@ -412,6 +478,8 @@ def operability(stats, limits: Limits):
                 "hs": h,
                 "tp": t,
                 "relative_deg": r,
+                "wind_speed": u,
+                "wind_relative_deg": w,
                 "seeds": int(np.sum(sel)),
                 **worst,
                 "utilisation": utilisation,
@@ -427,13 +495,15 @@ def format_operability(rows, limits: Limits) -> str:
         f"limits: roll <= {limits.max_roll_deg:g} deg, tension <= {limits.max_tension_kn:g} kN,"
         f" footprint <= {limits.max_footprint_m:g} m, no slack sling (tension >= 10 % of the"
         " weight in air; worst of the seeds)\n"
-        f"{'Hs m':>5s} {'Tp s':>5s} {'dir deg':>7s} {'roll deg':>8s} {'T kN':>7s} "
+        f"{'Hs m':>5s} {'Tp s':>5s} {'dir deg':>7s} {'wind m/s':>8s} {'from deg':>8s} "
+        f"{'roll deg':>8s} {'T kN':>7s} "
         f"{'Tmin kN':>7s} {'slack':>5s} {'foot m':>7s} {'util':>5s}  operable"
     )
     lines = [head]
     for r in rows:
         lines.append(
-            f"{r['hs']:5.2f} {r['tp']:5.1f} {r['relative_deg']:7.0f} {r['max_roll_deg']:8.2f} "
+            f"{r['hs']:5.2f} {r['tp']:5.1f} {r['relative_deg']:7.0f} {r['wind_speed']:8.1f} "
+            f"{r['wind_relative_deg']:8.0f} {r['max_roll_deg']:8.2f} "
             f"{r['max_tension_kn']:7.1f} {r['min_tension_kn']:7.1f} {r['slack_events']:5.0f} "
             f"{r['max_footprint_m']:7.2f} {r['utilisation']:5.2f}  "
             f"{'yes' if r['operable'] else 'NO'}"
@@ -442,8 +512,8 @@ def format_operability(rows, limits: Limits) -> str:
 
 
 def figure_operability(rows, limits: Limits):
-    """Heat-map per wave direction: utilisation (worst ratio to a limit) over Hs × Tp;
-    cells above 1 are not operable and are hatched."""
+    """Heat-map per wave direction: utilisation (worst ratio to a limit) over Hs × Tp, the
+    worst of the winds where the grid has several; cells above 1 are not operable."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -458,13 +528,15 @@ def figure_operability(rows, limits: Limits):
     )
     image = None
     for ax, d in zip(axes[0], dirs, strict=True):
-        grid = np.full((len(hs), len(tp)), np.nan)
+        grid = np.full((len(hs), len(tp)), -np.inf)
         # Not operable: a limit passed, a slack sling or a failed member (NO).
         operable = np.ones((len(hs), len(tp)), dtype=bool)
         for r in rows:
             if r["relative_deg"] == d:
-                grid[hs.index(r["hs"]), tp.index(r["tp"])] = r["utilisation"]
-                operable[hs.index(r["hs"]), tp.index(r["tp"])] = r["operable"]
+                cell = hs.index(r["hs"]), tp.index(r["tp"])
+                grid[cell] = max(grid[cell], r["utilisation"])
+                operable[cell] &= r["operable"]
+        grid[np.isneginf(grid)] = np.nan
         image = ax.imshow(grid, origin="lower", cmap="RdYlGn_r", vmin=0.0, vmax=2.0, aspect="auto")
         for i in range(len(hs)):
             for j in range(len(tp)):
@@ -489,6 +561,92 @@ def figure_operability(rows, limits: Limits):
         f"Operability of the lift: roll ≤ {limits.max_roll_deg:g}°, tension ≤ "
         f"{limits.max_tension_kn:g} kN, footprint ≤ {limits.max_footprint_m:g} m"
     )
+    return fig
+
+
+def capability(stats, limits: Limits) -> list[dict]:
+    """Per wind direction relative to the bow: the largest wind speed held, the largest of
+    the grid's speeds at which every member at it and at every lower speed solved and kept
+    its footprint within the limit (None where the lowest speed already fails), the lowest
+    speed that failed (None if none did) and the worst footprint [m] at each speed."""
+    rows = []
+    for d in sorted(set(np.asarray(stats["wind_relative_deg"]).tolist())):
+        at = np.asarray(stats["wind_relative_deg"]) == d
+        held, failed, worst = None, None, []
+        for u in sorted(set(np.asarray(stats["wind_speed"])[at].tolist())):
+            sel = at & (np.asarray(stats["wind_speed"]) == u)
+            footprint = np.asarray(stats["max_footprint_m"])[sel]
+            worst.append(float(np.max(footprint)))
+            ok = bool(np.all(stats["ok"][sel])) and worst[-1] <= limits.max_footprint_m
+            if failed is None and ok:
+                held = u
+            elif failed is None:
+                failed = u
+        rows.append(
+            {
+                "wind_relative_deg": d,
+                "largest_wind_held_m_s": held,
+                "lowest_wind_lost_m_s": failed,
+                "worst_footprint_m": worst,
+            }
+        )
+    return rows
+
+
+def format_capability(rows, limits: Limits) -> str:
+    """The capability table as text."""
+    lines = [
+        f"DP capability: the largest wind held with the footprint <= "
+        f"{limits.max_footprint_m:g} m (every seed and sea state of the grid)",
+        f"{'wind from deg':>13s} {'held m/s':>9s} {'lost m/s':>9s}  worst footprint per speed m",
+    ]
+    for r in rows:
+        held, lost = r["largest_wind_held_m_s"], r["lowest_wind_lost_m_s"]
+        lines.append(
+            f"{r['wind_relative_deg']:13.0f} {'-' if held is None else f'{held:.1f}':>9s} "
+            f"{'-' if lost is None else f'{lost:.1f}':>9s}  "
+            + " ".join(f"{x:.2f}" for x in r["worst_footprint_m"])
+        )
+    return "\n".join(lines)
+
+
+def figure_capability(rows, speeds, limits: Limits):
+    """The capability as a polar plot: the largest wind held against the direction it
+    comes from relative to the bow (the bow up, starboard to the right), the grid's
+    speeds as rings."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.6, 5.6), subplot_kw={"projection": "polar"})
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    angles = np.deg2rad([r["wind_relative_deg"] for r in rows])
+    # A direction that holds none of the grid's winds is drawn at the centre, marked.
+    none = np.array([r["largest_wind_held_m_s"] is None for r in rows])
+    held = np.array([r["largest_wind_held_m_s"] or 0.0 for r in rows], dtype=float)
+    order = np.argsort(angles)
+    closed = np.concatenate([order, order[:1]])
+    ax.plot(angles[closed], held[closed], "o-", color="tab:blue", label="largest wind held")
+    ax.fill(angles[closed], held[closed], color="tab:blue", alpha=0.15)
+    if np.any(none):
+        ax.plot(
+            angles[none],
+            held[none],
+            "x",
+            color="tab:red",
+            ms=10,
+            mew=2,
+            label="not held at the lowest speed",
+        )
+    ax.set_rticks([s for s in sorted(speeds) if s > 0])
+    ax.set_rlim(0.0, max(speeds) * 1.05)
+    ax.set_title(
+        f"DP capability: mean wind at 10 m [m/s] held within {limits.max_footprint_m:g} m,\n"
+        "by the direction it comes from relative to the bow"
+    )
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12))
     return fig
 
 
@@ -518,12 +676,30 @@ def write_results(stats, info, rows, limits: Limits, out) -> list[pathlib.Path]:
     paths[2].write_text(
         "\n".join([",".join(op_cols)] + [",".join(str(r[c]) for c in op_cols) for r in rows]) + "\n"
     )
-    units = {"seed": "", "hs": "m", "tp": "s", "relative_deg": "deg", "ok": ""}
+    units = {
+        "seed": "",
+        "hs": "m",
+        "tp": "s",
+        "relative_deg": "deg",
+        "wind_speed": "m/s",
+        "wind_relative_deg": "deg",
+        "ok": "",
+    }
     paths[3].write_text(
         json.dumps({**info, "limits": vars(limits), "units": {**units, **STATS}}, indent=2) + "\n"
     )
     fig = figure_operability(rows, limits)
     fig.savefig(paths[4], dpi=110)
+    speeds = sorted(set(np.asarray(stats["wind_speed"]).tolist()))
+    if len(speeds) > 1:
+        table = capability(stats, limits)
+        keys = ("wind_relative_deg", "largest_wind_held_m_s", "lowest_wind_lost_m_s")
+        lines = [",".join(keys)] + [
+            ",".join("" if r[k] is None else str(r[k]) for k in keys) for r in table
+        ]
+        paths += [out / "capability.csv", out / "capability.png"]
+        paths[-2].write_text("\n".join(lines) + "\n")
+        figure_capability(table, speeds, limits).savefig(paths[-1], dpi=110)
     return paths
 
 
@@ -539,7 +715,15 @@ def members_dataset(stats, info):
     import xarray as xr
 
     n = len(stats["seed"])
-    units = {"hs": "m", "tp": "s", "relative_deg": "deg", "wall_s": "s", "compile_s": "s"}
+    units = {
+        "hs": "m",
+        "tp": "s",
+        "relative_deg": "deg",
+        "wind_speed": "m s-1",
+        "wind_relative_deg": "deg",
+        "wall_s": "s",
+        "compile_s": "s",
+    }
     units.update({k: STATS[k].rsplit("[", 1)[1].rstrip("]") for k in STATS})
     coords = {c: ("member", np.asarray(stats[c])) for c in GRID_COLUMNS}
     data = {}
@@ -554,8 +738,13 @@ def members_dataset(stats, info):
     for name, text in STATS.items():
         if name in ds:
             ds[name].attrs["long_name"] = text
+    # NetCDF has no booleans: a flag is stored as 0 or 1.
     ds.attrs.update(
-        {k: v for k, v in info.items() if isinstance(v, (int, float, str)) and v is not None}
+        {
+            k: int(v) if isinstance(v, bool) else v
+            for k, v in info.items()
+            if isinstance(v, (int, float, str)) and v is not None
+        }
     )
     return ds
 
@@ -589,6 +778,28 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         default=[0.0, 90.0],
         help=f"wave direction relative to the bow [deg], in [-{RELATIVE_MAX:g}, {RELATIVE_MAX:g}]",
+    )
+    parser.add_argument(
+        "--wind-speed",
+        type=float,
+        nargs="+",
+        default=[0.0],
+        help=f"NPD mean wind speeds at 10 m [m/s], in [0, {WIND_SPEED_MAX:g}] (default 0: no "
+        "wind); several make a DP capability study (capability.csv, capability.png)",
+    )
+    parser.add_argument(
+        "--wind-relative",
+        type=float,
+        nargs="+",
+        default=None,
+        help="directions the wind comes from relative to the bow [deg], wrapped into [0, "
+        "360) (default: the waves' direction of each member)",
+    )
+    parser.add_argument(
+        "--wind-feedforward",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the DP feeds the measured wind forward (default on)",
     )
     parser.add_argument(
         "--horizon",
@@ -706,11 +917,18 @@ def main(argv=None) -> int:
     hs = _values("--hs", args.hs, *HS_RANGE, "m")
     tp = _values("--tp", args.tp, *TP_RANGE, "s")
     relative = _values("--relative", args.relative, -RELATIVE_MAX, RELATIVE_MAX, "deg")
-    members = len(seeds) * len(hs) * len(tp) * len(relative)
+    wind_speed = _values("--wind-speed", args.wind_speed, 0.0, WIND_SPEED_MAX, "m/s")
+    wind_relative = None
+    if args.wind_relative is not None:
+        wind_relative = [
+            number("--wind-relative", v, unit="deg") % 360.0 for v in args.wind_relative
+        ]
+    members = len(seeds) * len(hs) * len(tp) * len(relative) * len(wind_speed)
+    members *= 1 if wind_relative is None else len(wind_relative)
     if members > MEMBERS_MAX:
         raise ValueError(
-            f"--seeds x --hs x --tp x --relative is {members} sea states; at most "
-            f"{MEMBERS_MAX} are allowed"
+            f"--seeds x --hs x --tp x --relative x --wind-speed x --wind-relative is {members} "
+            f"members; at most {MEMBERS_MAX} are allowed"
         )
     horizon = number("--horizon", args.horizon, low=0.0, low_open=True, high=HORIZON_MAX, unit="s")
     settle = number("--settle", args.settle, low=0.0, high=horizon, high_open=True, unit="s")
@@ -742,7 +960,7 @@ def main(argv=None) -> int:
     )
     depth, speed = _lowering_arguments(args, horizon)
     out = check_replaceable("--out", args.out)
-    grid = sea_grid(seeds, hs, tp, relative)
+    grid = sea_grid(seeds, hs, tp, relative, wind_speed, wind_relative)
     config = StudyConfig(
         horizon,
         settle,
@@ -756,6 +974,8 @@ def main(argv=None) -> int:
         depth=depth,
         speed=speed,
         ahc=bool(args.ahc),
+        wind=has_wind(grid),
+        wind_feedforward=bool(args.wind_feedforward),
     )
     store = MemberStore(out)
     if args.resume:
@@ -771,6 +991,8 @@ def main(argv=None) -> int:
         stats, info = run_study(client, grid, config, store, resume=args.resume)
     rows = operability(stats, limits)
     print(format_operability(rows, limits))
+    if len(set(wind_speed)) > 1:
+        print(format_capability(capability(stats, limits), limits))
     rate = info["aggregate_real_time_factor"]
     print(
         f"aggregate real-time factor {'-' if rate is None else f'{rate:.1f}'} "

@@ -19,6 +19,8 @@ from . import user_input as ui
 
 #: Longest simulated time a command takes [s] (a day of operation).
 MAX_DURATION = 86_400.0
+#: Strongest mean wind at 10 m a command takes [m/s] (well past a hurricane's 33 m/s).
+MAX_WIND_SPEED = 70.0
 
 
 def _check_run_arguments(args, *, sea: bool = True) -> None:
@@ -31,6 +33,51 @@ def _check_run_arguments(args, *, sea: bool = True) -> None:
     ui.number("--hs", args.hs, low=0.0, high=30.0, unit="m")
     ui.number("--tp", args.tp, low=0.0, high=100.0, low_open=True, unit="s")
     ui.number("--waves-from", args.waves_from, low=-360.0, high=360.0, unit="deg")
+    _check_wind_arguments(args)
+
+
+def _check_wind_arguments(args) -> None:
+    """--wind-speed and --wind-from of a command with a wind; ValueError naming the option."""
+    ui.number("--wind-speed", args.wind_speed, low=0.0, high=MAX_WIND_SPEED, unit="m/s")
+    if args.wind_from is not None:
+        ui.number("--wind-from", args.wind_from, unit="deg")
+
+
+def _compass(deg: float) -> float:
+    """`deg` wrapped into [0, 360) [deg]."""
+    wrapped = deg % 360.0
+    # A tiny negative angle rounds to 360 itself.
+    return 0.0 if wrapped >= 360.0 else wrapped
+
+
+def _wind_from(args) -> float:
+    """Where the wind comes from [deg, compass, in [0, 360)]: --wind-from, else the waves'."""
+    return _compass(args.waves_from if args.wind_from is None else args.wind_from)
+
+
+def _wind_keywords(args) -> dict:
+    """The wind arguments of the studies' runs; empty without a wind (--wind-speed 0), whose
+    defaults are no wind."""
+    if args.wind_speed == 0.0:
+        return {}
+    return dict(
+        wind_speed=args.wind_speed,
+        wind_from_deg=_wind_from(args),
+        wind_feedforward=args.wind_feedforward,
+        gusts=args.gusts,
+    )
+
+
+def _wind_text(args) -> str:
+    """The wind of the command's first line: "wind 12 m/s from 270° (gusts, DP
+    feed-forward on)", or "no wind"."""
+    if args.wind_speed == 0.0:
+        return "no wind"
+    gusts = "gusts" if args.gusts else "no gusts"
+    return (
+        f"wind {args.wind_speed:g} m/s from {_wind_from(args):g}° ({gusts}, DP feed-forward "
+        f"{'on' if args.wind_feedforward else 'off'})"
+    )
 
 
 def _sea_warnings(args, prog: str = "vesselsim") -> list[str]:
@@ -120,18 +167,23 @@ def run_dp_command(kind: str, args) -> dict:
     from .studies import dp_runs, figures
 
     out = pathlib.Path(args.out)  # checked by `main`; replaced as a set when written
+    print(
+        f"vesselsim {kind}: {args.duration:g} s, reference vessel + crane, reference sea; "
+        f"{_wind_text(args)}"
+    )
     start = time.perf_counter()
-    if kind == "station-keeping":
-        run, summary = dp_runs.run_station_keeping(
-            args.duration, args.seed, args.hs, args.tp, args.waves_from, progress=True
-        )
-    else:
-        run, summary = dp_runs.run_manoeuvre(
-            args.duration, args.seed, args.hs, args.tp, args.waves_from, progress=True
-        )
+    runner = dp_runs.run_station_keeping if kind == "station-keeping" else dp_runs.run_manoeuvre
+    run, summary = runner(
+        args.duration,
+        args.seed,
+        args.hs,
+        args.tp,
+        args.waves_from,
+        progress=True,
+        **_wind_keywords(args),
+    )
     summary["wall_time_s"] = time.perf_counter() - start
     summary["steps"] = int(run.num_steps)
-    print(f"vesselsim {kind}: {args.duration:g} s, reference vessel + crane, reference sea")
     _print_summary(summary)
     from .reference import SEA_GAMMA, reference_hull
     from .studies import validity
@@ -143,12 +195,17 @@ def run_dp_command(kind: str, args) -> dict:
         print(f"vesselsim: warning: {message}", file=sys.stderr)
     with ui.replaced_folder("--out", out) as tmp:
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        for name, fig in [
-            ("fig15_position_heading_roll.png", figures.figure_positions({kind: run})),
-            ("fig16_velocities.png", figures.figure_velocities({kind: run})),
-            ("fig17_power_energy.png", figures.figure_power({kind: run})),
-        ]:
+        drawn = [
+            ("fig15_position_heading_roll.png", figures.figure_positions),
+            ("fig16_velocities.png", figures.figure_velocities),
+            ("fig17_power_energy.png", figures.figure_power),
+        ]
+        if figures.has_wind(run):
+            drawn.append(("fig_wind.png", figures.figure_wind))
+        for name, draw in drawn:
+            fig = draw({kind: run})
             fig.savefig(tmp / name, dpi=110)
+            figures.pyplot().close(fig)
     names = ui.written_files(out)
     print(f"  wrote {len(names)} files to {out}/: {', '.join(names)}")
     return summary
@@ -183,7 +240,7 @@ def run_case_study_command(args) -> dict:
         f"vesselsim case-study: {', '.join(cases)}; {args.duration:g} s; Hs {args.hs:g} m, "
         f"Tp {args.tp:g} s, waves from {args.waves_from:g}°, seed {args.seed}; "
         f"payload {args.payload_mass / 1e3:g} t on {args.wire_length:g} m of wire; "
-        f"waves on the {args.wetted}"
+        f"waves on the {args.wetted}; {_wind_text(args)}"
     )
     dp = None
     if args.gains is not None:
@@ -194,8 +251,12 @@ def run_case_study_command(args) -> dict:
             design = load_gains(args.gains, args.tp)
         except ValueError as err:
             raise ValueError(f"--gains: {err}") from None
+        # A DP given to the case study is used as it is: the feed-forward goes in here.
         base = default_dp_controller(
-            tp=args.tp, schedule=case_study_schedule(), start=case_study_initial()
+            tp=args.tp,
+            schedule=case_study_schedule(),
+            start=case_study_initial(),
+            wind_feedforward=args.wind_feedforward and args.wind_speed > 0.0,
         )
         dp = apply_design(design, base)
         print(f"  DP and observer gains from {args.gains}")
@@ -223,6 +284,7 @@ def run_case_study_command(args) -> dict:
         payload=reference_payload(args.payload_mass),
         wire_length=args.wire_length,
         wetted=args.wetted,
+        **_wind_keywords(args),
     )
     # Which gains the run used goes into results.nc and report.md with its other parameters.
     result.info["dp_gains"] = str(args.gains) if args.gains else "default"
@@ -271,6 +333,7 @@ def _check_lowering_arguments(args) -> None:
     ui.number("--hs", args.hs, low=0.0, high=30.0, unit="m")
     ui.number("--tp", args.tp, low=0.0, high=100.0, low_open=True, unit="s")
     ui.number("--heading", args.waves_from, low=-360.0, high=360.0, unit="deg")
+    _check_wind_arguments(args)
 
 
 def run_lowering_command(args) -> dict:
@@ -284,7 +347,7 @@ def run_lowering_command(args) -> dict:
         f"vesselsim lowering: {args.payload_mass / 1e3:g} t from {args.start_height:g} m above "
         f"the surface to {args.depth:g} m deep at {args.speed:g} m/s, heave compensation "
         f"{'on' if args.ahc else 'off'}, hold {args.hold:g} s; Hs {args.hs:g} m, Tp "
-        f"{args.tp:g} s, waves from {args.waves_from:g}°, seed {args.seed}"
+        f"{args.tp:g} s, waves from {args.waves_from:g}°, seed {args.seed}; {_wind_text(args)}"
     )
     result = lowering.run_lowering(
         depth=args.depth,
@@ -298,6 +361,7 @@ def run_lowering_command(args) -> dict:
         hold=args.hold,
         start_height=args.start_height,
         progress=True,
+        **_wind_keywords(args),
     )
     lowering.write_lowering(result, out)
     s = result.summary
@@ -335,6 +399,39 @@ def _add_run_arguments(cmd, duration: float) -> None:
         action="store_true",
         help="run a sea state outside the model's range of validity (Tp outside the "
         "discretised band, energy outside it, breaking steepness) with a warning",
+    )
+
+
+def _add_wind_arguments(cmd) -> None:
+    """--wind-speed, --wind-from, --wind-feedforward and --gusts: the wind of every DP
+    command (the NPD wind of `vesselsim.wind`)."""
+    cmd.add_argument(
+        "--wind-speed",
+        type=float,
+        default=0.0,
+        metavar="M/S",
+        help=f"1-hour mean wind speed at 10 m [m/s], in [0, {MAX_WIND_SPEED:g}] "
+        "(default 0: no wind)",
+    )
+    cmd.add_argument(
+        "--wind-from",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="direction the wind comes from [deg, compass: 0 from the north, 90 from the "
+        "east]; any finite angle, wrapped into [0, 360) (default: where the waves come from)",
+    )
+    cmd.add_argument(
+        "--wind-feedforward",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the DP's wind feed-forward from the filtered anemometer reading (default on)",
+    )
+    cmd.add_argument(
+        "--gusts",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="NPD gusts about the mean wind (default on; --no-gusts: a steady wind)",
     )
 
 
@@ -390,6 +487,7 @@ def _add_lowering_parser(sub) -> None:
         metavar="M",
         help="payload height above the calm surface at the start [m] (5)",
     )
+    _add_wind_arguments(low)
     low.add_argument("--out", default="results/lowering", help="output directory")
     low.add_argument(
         "--force",
@@ -414,6 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--case", default="both", help="loaded, unloaded or both (default: both, one batch)"
     )
     _add_run_arguments(case, 3000.0)
+    _add_wind_arguments(case)
     case.add_argument(
         "--payload-mass",
         type=float,
@@ -455,6 +554,7 @@ def build_parser() -> argparse.ArgumentParser:
     ]:
         cmd = sub.add_parser(name, help=text)
         _add_run_arguments(cmd, duration)
+        _add_wind_arguments(cmd)
         cmd.add_argument("--out", default=f"results/{name}", help="output directory")
     return parser
 

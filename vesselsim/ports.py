@@ -14,7 +14,8 @@ MuJoCo MJX's `forward.py`, one evaluation of the model is a pipeline:
 
 Ports of the reference model: the vessel origin (hydrostatics, hydrodynamics, waves and
 drift: J = [I₆ 0]), every body's CG (gravity), each thruster's point on the hull, the
-crane tip on the last link (the wire), and the crane joints (drive torques: J = [0 I_k]).
+crane tip on the last link (the wire), a point on each crane link (the wind on the crane),
+and the crane joints (drive torques: J = [0 I_k]).
 
 Frames: positions of ports in NED [m]; body-axes velocities and forces in the vessel's
 body axes; the tip's velocity also in NED (the wire works in NED). Shapes: n = 6 + k.
@@ -64,6 +65,8 @@ class Kinematics(eqx.Module):
     cg: (k + 1, 6, n) CG port Jacobians, vessel first (gravity).
     tip: the crane-tip `Port` (None without a crane), with `tip_velocity_ned` (3,) [m/s].
     thrusters: a `Port` batch (m, …) at the thruster points on the hull, or None.
+    links: a `Port` batch (k, …), one point on each crane link (the wind's), or None.
+    link_axes: (k, 3) a unit direction fixed on each link, vessel body axes, or None.
     chain: the `multibody.Chain` at q (joint motion subspaces (k, 6), body spatial inertias
         and CGs, vessel body axes about the vessel origin) that B, f_p and the CG ports
         came from; the crane drives' model reuses it, with no second walk of the links.
@@ -79,6 +82,8 @@ class Kinematics(eqx.Module):
     tip_velocity_ned: Float[Array, "3"] | None
     thrusters: Port | None
     chain: Chain
+    links: Port | None = None
+    link_axes: Float[Array, "k 3"] | None = None
 
     @property
     def n(self) -> int:
@@ -139,6 +144,8 @@ def kinematics(
     thruster_points: Float[Array, "m 3"] | None = None,
     momentum_rate: bool = True,
     at_pose: Pose | None = None,
+    link_points: Float[Array, "k 3"] | None = None,
+    link_axes: Float[Array, "k 3"] | None = None,
 ) -> Kinematics:
     """The port step at (q, p): ω, frames, B, f_p and every port, once.
 
@@ -149,6 +156,8 @@ def kinematics(
     momentum_rate (static): also f_p (the explicit right-hand side needs it; the stiff
         wire part of an IMEX split needs only ω and the tip).
     at_pose: the `pose` at this q (with the same tip) where the caller already has it.
+    link_points, link_axes: (k, 3) a point and a unit direction on each crane link, in
+        that link's frame (the wind's ports), or None.
 
     One walk of the link frames gives the `multibody.Chain`; B(q) is its composite-rigid-
     body inertia, ω = (B + B_A)⁻¹ p an unrolled Cholesky solve (no LAPACK, safe under
@@ -171,6 +180,10 @@ def kinematics(
     if thruster_points is not None:
         thrusters = vessel_points(q, omega, rot, thruster_points)
 
+    links, axes = None, None
+    if link_points is not None:
+        links, axes = link_ports(mb, at, q, omega, link_points, link_axes)
+
     return Kinematics(
         q=q,
         omega=omega,
@@ -182,7 +195,28 @@ def kinematics(
         tip_velocity_ned=tip_vel_n,
         thrusters=thrusters,
         chain=chain,
+        links=links,
+        link_axes=axes,
     )
+
+
+def link_ports(
+    mb: Multibody,
+    at: Pose,
+    q: Float[Array, " n"],
+    omega: Float[Array, " n"],
+    points: Float[Array, "k 3"],
+    axes: Float[Array, "k 3"],
+) -> tuple[Port, Float[Array, "k 3"]]:
+    """The `Port` batch (k, …) of one point on each crane link (points (k, 3), link i's in
+    link i's frame [m]) and each link's direction `axes` (k, 3) in vessel body axes."""
+    k = mb.n_joints
+    frames = at.frames
+    body_points = jnp.stack([frames[i].origin + frames[i].rotation @ points[i] for i in range(k)])
+    body_axes = jnp.stack([frames[i].rotation @ axes[i] for i in range(k)])
+    jac = chain_point_jacobians(at.chain, range(1, k + 1), body_points)
+    vel = jnp.einsum("kij,j->ki", jac[:, 0:3], omega)
+    return Port(q[None, 0:3] + body_points @ at.rotation.T, vel, jac), body_axes
 
 
 def vessel_points(q, omega, rot, points: Float[Array, "m 3"]) -> Port:
@@ -210,6 +244,8 @@ class Forces(eqx.Module):
     wire_feedforward: () share of the tip load's joint rows cancelled by the drives'
         load feed-forward (MODEL.md §10 note; 0 without a crane controller).
     drives: (k,) crane drive torques on the joint port [N·m or N].
+    wind: (6,) the wind on the hull and superstructure at the vessel origin port, body axes.
+    crane_wind: (k, 3) the wind on each crane link at its link port, body axes [N].
     """
 
     gravity: Float[Array, "b 3"]
@@ -221,6 +257,8 @@ class Forces(eqx.Module):
     wire: Float[Array, "3"]
     wire_feedforward: Float[Array, ""]
     drives: Float[Array, " k"]
+    wind: Float[Array, "6"] | None = None
+    crane_wind: Float[Array, "k 3"] | None = None
 
 
 class QuasiForces(eqx.Module):
@@ -235,6 +273,8 @@ class QuasiForces(eqx.Module):
     thrusters: Float[Array, " n"]
     wire: Float[Array, " n"]
     drives: Float[Array, " n"]
+    wind: Float[Array, " n"]
+    crane_wind: Float[Array, " n"]
 
     def total(self) -> Float[Array, " n"]:
         """Σ of every contribution (n,), in a fixed order."""
@@ -247,6 +287,8 @@ class QuasiForces(eqx.Module):
             + self.thrusters
             + self.wire
             + self.drives
+            + self.wind
+            + self.crane_wind
         )
 
 
@@ -286,6 +328,12 @@ def quasi_forces(kin: Kinematics, forces: Forces) -> QuasiForces:
         thrusters=thrusters,
         wire=wire,
         drives=jnp.concatenate([jnp.zeros(6), forces.drives]),
+        wind=jnp.zeros(n) if forces.wind is None else vessel_wrench(n, forces.wind),
+        crane_wind=(
+            jnp.zeros(n)
+            if forces.crane_wind is None or kin.links is None
+            else point_forces(kin.links, forces.crane_wind)
+        ),
     )
 
 

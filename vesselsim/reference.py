@@ -20,6 +20,7 @@ from .control.dp import default_dp_gains
 from .control.observer import default_observer_gains
 from .control.reference_filter import StepSchedule, vessel_reference_filter
 from .control.thrust_control import default_thrust_gains
+from .control.wind_feedforward import WindFeedforward
 from .hydro.hull import BoxHull
 from .hydro.model import Environment, Hydrodynamics
 from .hydro.sea import sea_state
@@ -27,6 +28,14 @@ from .hydro.waves import box_bottom_grid, wetted_box
 from .multibody import Link, Multibody, RigidBody
 from .system import DPController, VesselModel
 from .thrusters import ThrusterParams, duct_fluid_mass
+from .wind.field import wind_field
+from .wind.loads import (
+    OFFSHORE_SUPPLY_VESSEL,
+    CraneWindage,
+    HullWindage,
+    Windage,
+    blendermann_coefficients,
+)
 from .wire import PayloadParams, WireParams
 
 HULL_LENGTH = 107.0  # m
@@ -125,6 +134,65 @@ WETTED = ("bottom", "hull")
 SEA_HS, SEA_TP, SEA_GAMMA, SEA_COMPONENTS = 1.5, 8.0, 3.0, 50
 SEA_FROM_DEG = 0.0  # waves from the north: they travel towards 180°
 CURRENT = (-0.2, 0.0, 0.0)  # m/s NED: 0.2 m/s flowing south
+
+
+# --- Wind (not in MODEL.md: the wind subsystem's own reference) ---------------------------
+
+#: The accommodation block forward: length, height above deck [m]; it spans the beam, its
+#: centre 38.5 m forward of midships (its front 15 m short of the bow).
+SUPERSTRUCTURE = (30.0, 12.0)
+SUPERSTRUCTURE_FORWARD = 38.5
+#: The crane links in the wind: 1 m cylinders (the links' mass model), drag coefficient.
+LINK_DRAG_COEFFICIENT = 1.2
+#: Wind-field seeds are the sea's, folded with this, so wind and waves are independent.
+WIND_KEY_SALT = 0x57494E44
+
+
+def reference_hull_windage() -> HullWindage:
+    """The hull's freeboard (L × (D − T₀)) and the accommodation block (`SUPERSTRUCTURE`)
+    as projected areas, with Blendermann's offshore supply vessel coefficients every 10°.
+
+    A_F = B (D − T₀) + B h_s ≈ 371 m², A_L = L (D − T₀) + l_s h_s ≈ 882 m², the lateral
+    area's centroid s_L ≈ 15.7 m forward of midships and s_H ≈ 5.9 m above the waterline.
+    """
+    freeboard = HULL_DEPTH - DESIGN_DRAUGHT
+    length, height = SUPERSTRUCTURE
+    frontal = HULL_BEAM * (freeboard + height)
+    hull_side, block_side = HULL_LENGTH * freeboard, length * height
+    lateral = hull_side + block_side
+    forward = block_side * SUPERSTRUCTURE_FORWARD / lateral
+    above = (hull_side * freeboard / 2 + block_side * (freeboard + height / 2)) / lateral
+    table = blendermann_coefficients(
+        OFFSHORE_SUPPLY_VESSEL, frontal, lateral, HULL_LENGTH, forward, above
+    )
+    return HullWindage(frontal, lateral, HULL_LENGTH, lateral / HULL_LENGTH, table)
+
+
+def reference_crane_windage() -> CraneWindage:
+    """King, boom and jib as 1 m cylinders along their lengths, centred on their CGs."""
+    lengths = np.array([KING_HEIGHT, BOOM_LENGTH, JIB_LENGTH])
+    return CraneWindage(
+        area=lengths * 2.0 * LINK_RADIUS,
+        drag_coefficient=np.full(3, LINK_DRAG_COEFFICIENT),
+        center=[
+            [0.0, 0.0, -KING_HEIGHT / 2],
+            [BOOM_LENGTH / 2, 0.0, 0.0],
+            [JIB_LENGTH / 2, 0.0, 0.0],
+        ],
+        axis=[[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
+    )
+
+
+def reference_windage(crane: bool = True) -> Windage:
+    """The hull's and (with `crane`) the crane's windage."""
+    return Windage(reference_hull_windage(), reference_crane_windage() if crane else None)
+
+
+def reference_wind(speed: float, wind_from_deg: float = SEA_FROM_DEG, seed: int = 0, gusts=True):
+    """The NPD wind of mean speed `speed` [m/s] at 10 m from `wind_from_deg` (compass
+    degrees, wrapped into [0, 360)), gusts from `seed` (independent of the sea's)."""
+    key = jax.random.fold_in(jax.random.key(seed), WIND_KEY_SALT)
+    return wind_field(speed, np.deg2rad(wind_from_deg), key, gusts=gusts)
 
 
 def reference_hull():
@@ -326,7 +394,9 @@ def reference_model(
     else:
         wire_params = reference_wire(attached=1.0 if wire is True else wire)
     pose = reference_crane_angles() if crane else None
-    return VesselModel(mb, reference_hydrodynamics(wetted), wire_params, CRANE_TIP, pose)
+    return VesselModel(
+        mb, reference_hydrodynamics(wetted), wire_params, CRANE_TIP, pose, reference_windage(crane)
+    )
 
 
 def reference_sea_state(key, hs=SEA_HS, tp=SEA_TP, waves_from_deg=SEA_FROM_DEG):
@@ -336,10 +406,24 @@ def reference_sea_state(key, hs=SEA_HS, tp=SEA_TP, waves_from_deg=SEA_FROM_DEG):
     return sea_state(hs, tp, SEA_GAMMA, SEA_COMPONENTS, towards, key)
 
 
-def reference_environment(seed=0, hs=SEA_HS, tp=SEA_TP, waves_from_deg=SEA_FROM_DEG):
+def reference_environment(
+    seed=0,
+    hs=SEA_HS,
+    tp=SEA_TP,
+    waves_from_deg=SEA_FROM_DEG,
+    wind_speed=None,
+    wind_from_deg=None,
+    gusts=True,
+):
     """The reference sea (JONSWAP, phases from `seed`, waves from `waves_from_deg`,
-    compass degrees) and the 0.2 m/s southward current."""
-    return Environment(reference_sea_state(jax.random.key(seed), hs, tp, waves_from_deg), CURRENT)
+    compass degrees) and the 0.2 m/s southward current; with `wind_speed` [m/s] (None:
+    no wind) the NPD wind from `wind_from_deg` (default: where the waves come from)."""
+    wind = None
+    if wind_speed is not None:
+        towards = waves_from_deg if wind_from_deg is None else wind_from_deg
+        wind = reference_wind(wind_speed, towards, seed, gusts)
+    sea = reference_sea_state(jax.random.key(seed), hs, tp, waves_from_deg)
+    return Environment(sea, CURRENT, wind)
 
 
 def default_dp_controller(
@@ -348,13 +432,15 @@ def default_dp_controller(
     start=None,
     smooth: bool = False,
     anti_windup: bool = True,
+    wind_feedforward: bool = False,
 ) -> DPController:
     """The reference thrusters with the default gain recipes of every controller.
 
     DP gains by pole placement on the 3-DOF mass and damping (`default_dp_gains`), the
     observer by Fossen's recipe for peak period `tp` [s], thrust PI from the bollard
     point. start (3,): [N m, E m, ψ rad] (default `case_study_initial()`). The default
-    schedule holds `start` (station keeping).
+    schedule holds `start` (station keeping). wind_feedforward: feed the anemometer's
+    wind forward through the reference hull's windage (`WindFeedforward`).
     """
     thrusters = reference_thrusters()
     allocation = ThrustAllocation.from_thrusters(thrusters)
@@ -376,6 +462,7 @@ def default_dp_controller(
         dp=dp,
         observer=default_observer_gains(mass3, damping3, tp),
         smooth=smooth,
+        wind=WindFeedforward(reference_hull_windage()) if wind_feedforward else None,
     )
 
 

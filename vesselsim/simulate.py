@@ -476,7 +476,7 @@ def simulate_dp(
             crane = default_crane_controller(
                 model.multibody, jnp.asarray(q_start)[6:], smooth=ctrl.smooth
             )
-    state0 = initial_closed_loop_state(model, ctrl, q0, crane, wire_state)
+    state0 = initial_closed_loop_state(model, ctrl, q0, crane, wire_state, env)
     model, env, ctrl, state0, crane = canonical((model, env, ctrl, state0, crane))
 
     def solve(state, chunk):

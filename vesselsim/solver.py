@@ -168,6 +168,7 @@ class ErrorScale(eqx.Module):
     thrust_integral: float = 10.0  # ∫ e_T dt [N·s]: 0.01 % of a rated thrust for 1 s
     bias: float = 10.0  # the observer's bias estimate [N, N, N·m]
     controller: float = 1e-4  # every other controller, thruster and observer state
+    wind_filter: float = 1e-2  # the DP's filtered wind [m/s], 0.1 % of a 10 m/s wind
     outputs: float | None = None  # energy, saturated time: accumulated outputs only
 
     def tree(self, state: ClosedLoopState):
@@ -230,6 +231,10 @@ class ErrorScale(eqx.Module):
                     full(w.motor_energy, out),
                     full(w.regenerated_energy, out),
                 ),
+            )
+        if state.wind_filter is not None:
+            tol = eqx.tree_at(
+                lambda s: s.wind_filter, tol, full(state.wind_filter, self.wind_filter)
             )
         return tol
 

@@ -66,6 +66,12 @@ from .control.winch import (
     WinchControlState,
     WinchGains,
 )
+from .control.wind_feedforward import (
+    WindFeedforward,
+    feedforward_force,
+    filter_rate,
+    measured_wind,
+)
 from .hydro.kinematics import water_motion
 from .hydro.model import Environment, Hydrodynamics, hull_loads
 from .hydro.restoring import buoyancy_force
@@ -94,6 +100,8 @@ from .winch import (
     payout_force,
     winch_rates,
 )
+from .wind.field import wind_speed, wind_velocity
+from .wind.loads import Windage, crane_wind_forces, hull_wind_load
 from .wire import (
     WireParams,
     WireState,
@@ -116,6 +124,8 @@ class VesselModel(eqx.Module):
         with a wire.
     crane_pose: (k,) the crane's joint coordinates at the start of a run [rad or m]
         (default 0): the pose statics and initial states are found at.
+    windage: what the wind acts on (`vesselsim.wind.Windage`: the hull and the crane
+        links), or None; loads arise only in an `Environment` with a wind.
     """
 
     multibody: Multibody
@@ -123,8 +133,9 @@ class VesselModel(eqx.Module):
     wire: WireParams | None
     tip: Float[Array, "3"] | None
     crane_pose: Float[Array, " k"]
+    windage: Windage | None
 
-    def __init__(self, multibody, hydro, wire=None, tip=None, crane_pose=None):
+    def __init__(self, multibody, hydro, wire=None, tip=None, crane_pose=None, windage=None):
         self.multibody = multibody
         self.hydro = hydro
         k = multibody.n_joints
@@ -143,6 +154,13 @@ class VesselModel(eqx.Module):
         if self.tip is not None:
             check.check_shape("tip", self.tip, (3,))
             check.check_finite("tip", self.tip)
+        if windage is not None and not isinstance(windage, Windage):
+            raise ValueError(f"windage must be a Windage or None, got {type(windage).__name__}")
+        if windage is not None and windage.crane is not None:
+            got = np.shape(windage.crane.area)[-1]
+            if got != k:
+                raise ValueError(f"windage.crane must have one member per joint ({k}), got {got}")
+        self.windage = windage
 
     @property
     def n(self) -> int:
@@ -204,7 +222,8 @@ class DPController(eqx.Module):
 
     `start` (3,) is the set-point before the schedule's first step [N m, E m, ψ rad].
     `smooth` (static) selects the smooth saturations of the DP chain, for gradients (the
-    wire's slack law is the wire's own, `WireParams.smooth`).
+    wire's slack law is the wire's own, `WireParams.smooth`). `wind`: the wind
+    feed-forward (`vesselsim.control.wind_feedforward`), or None for none.
     """
 
     thrusters: ThrusterParams
@@ -216,6 +235,7 @@ class DPController(eqx.Module):
     dp: DPParams
     observer: ObserverParams
     smooth: bool = eqx.field(static=True, default=False)
+    wind: WindFeedforward | None = None
 
 
 class WinchLoop(eqx.Module):
@@ -280,6 +300,7 @@ class ClosedLoopState(eqx.Module):
     wire: WireState | None = None  # wire nodes 1..N_e (N_e, 3), NED
     winch: WinchState | None = None  # payout, drum speed, drive torque, energies
     winch_control: WinchControlState | None = None  # payout reference, PI, tip heave
+    wind_filter: Array | None = None  # the DP's low-passed measured wind (2,) NED [m/s]
 
 
 class Signals(eqx.Module):
@@ -307,6 +328,10 @@ class Signals(eqx.Module):
     tip_heave_rate: Array | None = None  # the tip's measured vertical velocity, NED [m/s]
     drum_power: Array | None = None  # τ ω of the winch drive [W] (+ motoring)
     line_force: Array | None = None  # F_l, the wire's pull on the drum's payout [N]
+    wind_speed: Array | None = None  # the true wind speed at 10 m, gusts included [m/s]
+    wind_force: Array | None = None  # the wind on hull and crane, vessel rows [X, Y, N]
+    wind_feedforward: Array | None = None  # τ_ff body (3,) [N, N, N·m]
+    measured_wind: Array | None = None  # the DP's filtered wind m (2,) NED [m/s]
 
 
 def _smooth_flag(x, smooth):
@@ -326,10 +351,19 @@ def closed_loop_pose(loop: ClosedLoop, q: Float[Array, " n"]) -> ports.Pose:
     return ports.pose(plant.multibody, plant.added_mass(), q, tip)
 
 
+def _crane_windage(loop: ClosedLoop):
+    """The plant's crane windage where the wind blows on it, else None."""
+    plant = loop.plant
+    if loop.env.wind is None or plant.windage is None or plant.multibody.n_joints == 0:
+        return None
+    return plant.windage.crane
+
+
 def _kinematics(
     loop: ClosedLoop, state: ClosedLoopState, momentum_rate: bool, at_pose=None
 ) -> ports.Kinematics:
     plant = loop.plant
+    crane_wind = _crane_windage(loop) if momentum_rate else None
     return ports.kinematics(
         plant.multibody,
         plant.added_mass(),
@@ -339,7 +373,28 @@ def _kinematics(
         thruster_points=loop.dp.thrusters.position if momentum_rate else None,
         momentum_rate=momentum_rate,
         at_pose=at_pose,
+        link_points=None if crane_wind is None else crane_wind.center,
+        link_axes=None if crane_wind is None else crane_wind.axis,
     )
+
+
+def wind_loads(loop: ClosedLoop, t, kin: ports.Kinematics):
+    """(hull (6,) [N, N·m] at the vessel origin, crane links (k, 3) [N], both body axes)
+    of the wind at time t [s], from each port's velocity relative to the air; (None, None)
+    without a wind or a windage."""
+    wind, windage = loop.env.wind, loop.plant.windage
+    if wind is None or windage is None:
+        return None, None
+    rot, nu = kin.rotation, kin.omega[0:3]
+    # The hull's coefficients refer to the wind at 10 m.
+    hull_air = rot.T @ wind_velocity(wind, t) - nu
+    hull = hull_wind_load(windage.hull, hull_air[0:2])
+    crane = None
+    if kin.links is not None:
+        heights = -kin.links.position[:, 2]
+        air = wind_velocity(wind, t, heights) @ rot - kin.links.velocity
+        crane = crane_wind_forces(windage.crane, air, kin.link_axes, windage.hull.air_density)
+    return hull, crane
 
 
 class DPCommand(eqx.Module):
@@ -354,12 +409,16 @@ class DPCommand(eqx.Module):
     d_reference: ReferenceState
     d_dp: Array
     d_observer: ObserverState
+    feedforward: Array | None = None
+    d_wind_filter: Array | None = None
 
 
 def dp_command(loop: ClosedLoop, t, state: ClosedLoopState) -> DPCommand:
     """Measurement → reference model → DP PID → observer → allocation at time t [s].
 
     The controllers see the measured [N, E, ψ] and their own states, never the true state.
+    With a wind feed-forward (`DPController.wind`), τ_ff of the filtered measured wind is
+    added to the PID's command: the observer and allocation see the sum.
     """
     ctrl, q = loop.dp, state.q
     y = jnp.stack([q[0], q[1], q[5]])
@@ -371,9 +430,17 @@ def dp_command(loop: ClosedLoop, t, state: ClosedLoopState) -> DPCommand:
     tau_c, d_dp = dp_derivative(
         ctrl.dp, state.dp_integral, ref_out.x, ref_out.dx, state.observer.eta, state.observer.nu
     )
+    tau_ff = d_filter = None
+    if ctrl.wind is not None:
+        tau_ff = feedforward_force(ctrl.wind, state.wind_filter, y[2])
+        measured = measured_wind(ctrl.wind, loop.env.wind, t)
+        d_filter = filter_rate(ctrl.wind, state.wind_filter, measured)
+        tau_c = tau_c + tau_ff
     obs_out, d_observer = observer_derivative(ctrl.observer, state.observer, y, tau_c)
     thrust_cmd = allocate_saturated(ctrl.allocation, tau_c, smooth=ctrl.smooth)
-    return DPCommand(y, ref_out, obs_out, tau_c, thrust_cmd, d_reference, d_dp, d_observer)
+    return DPCommand(
+        y, ref_out, obs_out, tau_c, thrust_cmd, d_reference, d_dp, d_observer, tau_ff, d_filter
+    )
 
 
 def thruster_inflow(loop: ClosedLoop, rotation, point_velocity) -> Float[Array, " m"]:
@@ -496,6 +563,7 @@ def closed_loop_rhs(
         load = ports.tip_quasi_force(kin, extra["tip_force"])[6:] if plant.wire is not None else 0.0
         extra["crane_torque"] = drives - feedforward * load
 
+    hull_wind, crane_wind = wind_loads(loop, t, kin)
     forces = ports.Forces(
         gravity=weights,
         restoring=hull.restoring,
@@ -506,8 +574,18 @@ def closed_loop_rhs(
         wire=wire_force,
         wire_feedforward=jnp.asarray(feedforward, dtype=float),
         drives=drives,
+        wind=hull_wind,
+        crane_wind=crane_wind,
     )
     quasi = ports.quasi_forces(kin, forces)
+    if env.wind is not None:
+        rows = jnp.array([0, 1, 5])
+        extra.update(
+            wind_speed=wind_speed(env.wind, t),
+            wind_force=(quasi.wind + quasi.crane_wind)[rows],
+        )
+    if cmd.feedforward is not None:
+        extra.update(wind_feedforward=cmd.feedforward, measured_wind=state.wind_filter)
     d_state = ClosedLoopState(
         q=beta(q) @ omega,
         p=kin.momentum_rate + quasi.total(),
@@ -523,6 +601,7 @@ def closed_loop_rhs(
         wire=d_wire,
         winch=d_winch,
         winch_control=d_winch_control,
+        wind_filter=cmd.d_wind_filter,
     )
     signals = Signals(
         omega=omega,
@@ -687,9 +766,13 @@ def initial_closed_loop_state(
     q0=None,
     crane: CraneController | JointHold | None = None,
     wire_state: WireState | None = None,
+    env: Environment | None = None,
 ) -> ClosedLoopState:
     """At rest at `q0` (default: hydrostatic equilibrium at the controller's start pose,
     crane joints at `model.crane_pose`).
+
+    A DP wind feed-forward's filter starts on the anemometer's reading at t = 0 in `env`
+    (at zero without one).
 
     A wire starts hanging at rest below the tip (or at `wire_state`, checked against the
     tip: ValueError if it does not belong there). A `CraneController` starts with its
@@ -705,7 +788,11 @@ def initial_closed_loop_state(
     if model.wire is not None and wire_state is not None:
         tip = model.tip_position(q0)
         wire_state = wire_initial_state(model.wire, tip, model.hydro.rho, model.hydro.g, wire_state)
-    return _initial_state_at(model, ctrl, q0, crane, wire_state)
+    state = _initial_state_at(model, ctrl, q0, crane, wire_state)
+    if ctrl.wind is not None:
+        start = jnp.zeros(2) if env is None else measured_wind(ctrl.wind, env.wind, 0.0)
+        state = eqx.tree_at(lambda s: s.wind_filter, state, start, is_leaf=lambda x: x is None)
+    return state
 
 
 def with_winch_at_rest(

@@ -86,3 +86,75 @@ def test_bad_grids(kwargs, message):
 def test_bad_limits():
     with pytest.raises(ValueError, match="limit max_roll_deg must be a finite number > 0"):
         Limits(max_roll_deg=0.0)
+
+
+def test_the_capability_is_the_largest_wind_every_member_holds_at_and_below():
+    from tuning.monte_carlo import capability, format_capability
+
+    grid = sea_grid(
+        seeds=(0, 1),
+        hs=(1.5,),
+        tp=(8.0,),
+        relative_deg=(0.0,),
+        wind_speed=(5.0, 10.0, 15.0),
+        wind_relative_deg=(0.0, 90.0),
+    )
+    # The footprint grows with the wind, faster from the beam; seed 1 loses at 15 m/s
+    # head wind, and a beam wind fails at 10 m/s but is back inside at 15 m/s (which
+    # must not count: the capability is held at every lower speed too).
+    speed, beam = grid["wind_speed"], grid["wind_relative_deg"] == 90.0
+    footprint = np.where(beam, np.where(speed == 10.0, 3.0, 1.0), speed / 10.0)
+    footprint = np.where((grid["seed"] == 1) & ~beam & (speed == 15.0), 2.5, footprint)
+    stats = _stats(grid, np.ones_like(speed), np.full_like(speed, 900.0), footprint)
+    rows = {r["wind_relative_deg"]: r for r in capability(stats, Limits(max_footprint_m=2.0))}
+    assert rows[0.0]["largest_wind_held_m_s"] == 10.0
+    assert rows[0.0]["lowest_wind_lost_m_s"] == 15.0
+    assert rows[90.0]["largest_wind_held_m_s"] == 5.0
+    assert rows[90.0]["lowest_wind_lost_m_s"] == 10.0
+    text = format_capability(list(rows.values()), Limits(max_footprint_m=2.0))
+    assert "footprint <= 2 m" in text and len(text.splitlines()) == 4
+
+
+def test_a_member_that_failed_loses_its_wind_speed():
+    from tuning.monte_carlo import capability
+
+    grid = sea_grid(seeds=(0,), hs=(1.5,), tp=(8.0,), relative_deg=(90.0,), wind_speed=(5.0, 10.0))
+    stats = _stats(grid, [1.0, 1.0], [900.0, 900.0], [0.5, 0.5])
+    stats["ok"] = np.array([False, True])
+    (row,) = capability(stats, Limits())
+    assert row["largest_wind_held_m_s"] is None and row["lowest_wind_lost_m_s"] == 5.0
+
+
+def test_the_wind_comes_with_the_waves_unless_it_has_an_axis():
+    grid = sea_grid(
+        seeds=(0,), hs=(1.0,), tp=(8.0,), relative_deg=(0.0, 90.0), wind_speed=(0.0, 10.0)
+    )
+    np.testing.assert_array_equal(grid["wind_relative_deg"], grid["relative_deg"])
+    assert len(grid["seed"]) == 4
+    grid = sea_grid(
+        seeds=(0,),
+        hs=(1.0,),
+        tp=(8.0,),
+        relative_deg=(0.0,),
+        wind_speed=(10.0,),
+        wind_relative_deg=(0.0, 45.0, 90.0),
+    )
+    assert sorted(grid["wind_relative_deg"]) == [0.0, 45.0, 90.0]
+    with pytest.raises(ValueError, match="wind_speed"):
+        sea_grid(wind_speed=(-1.0,))
+
+
+def test_a_wind_grid_writes_the_capability_table_and_polar_plot(tmp_path):
+    grid = sea_grid(
+        seeds=(0,), hs=(1.5,), tp=(8.0,), relative_deg=(0.0, 90.0), wind_speed=(5.0, 10.0)
+    )
+    n = len(grid["seed"])
+    stats = _stats(grid, [1.0] * n, [900.0] * n, [0.5, 3.0, 0.5, 0.5])
+    stats.update(steps=np.ones(n, int), reason=np.array([""] * n, dtype=object))
+    rows = operability(stats, Limits())
+    paths = write_results(stats, {"members": n}, rows, Limits(), tmp_path)
+    names = {p.name for p in paths}
+    assert {"capability.csv", "capability.png"} <= names
+    lines = (tmp_path / "capability.csv").read_text().splitlines()
+    assert lines[0] == "wind_relative_deg,largest_wind_held_m_s,lowest_wind_lost_m_s"
+    assert lines[1:] == ["0.0,5.0,10.0", "90.0,10.0,"]

@@ -18,6 +18,7 @@ from .. import _validation as check
 from ..constants import GRAVITY, RHO_WATER
 from ..kinematics import rotation
 from ..ports import vessel_wrench
+from ..wind.field import Wind
 from .damping import current_added_mass_correction, damping_force
 from .drift import drift_force
 from .hull import BoxHull
@@ -75,13 +76,17 @@ def _calm_if_none(sea: SeaState | None) -> SeaState:
 
 
 class Environment(eqx.Module):
-    """The sea state and a uniform current `current` (3,) [m/s], NED, constant in time."""
+    """The sea state, a uniform current `current` (3,) [m/s], NED, constant in time, and
+    the wind (`vesselsim.wind.Wind`, or None for none)."""
 
     sea: SeaState = eqx.field(converter=_calm_if_none, default=None)
     current: Float[Array, "3"] = eqx.field(converter=check.as_float, default=(0.0, 0.0, 0.0))
+    wind: Wind | None = None
 
     def __check_init__(self):
         check.check_fields(self, _ENV_CHECKS)
+        if self.wind is not None and not isinstance(self.wind, Wind):
+            raise ValueError(f"wind must be a vesselsim.wind.Wind or None, got {self.wind!r}")
 
 
 class HullLoads(NamedTuple):

@@ -6,6 +6,7 @@ unloaded) and in their initial static pose. Each case is its own solve, one afte
 other (they share one compilation), with its own steps and real-time factor: an adaptive
 solve of a vmap batch takes the smallest step of any member. The payload and wire are
 parameters (`PayloadParams`, `WireParams`): `run_case_study(payload=..., wire_length=...)`.
+A wind (`run_case_study(wind_speed=...)`) blows on both cases alike.
 """
 
 from __future__ import annotations
@@ -67,6 +68,46 @@ class CaseStudyResult:
     crane: CraneController | None = None
 
 
+def wind_parameters(wind_speed, wind_from_deg, waves_from_deg, dp, gusts) -> dict:
+    """The wind of a run as its `info` records it: wind_speed_m_s (0.0 for none),
+    wind_from_deg (compass, wrapped into [0, 360); the waves' where not given; None
+    without a wind), wind_feedforward (whether `dp` feeds the wind forward) and gusts."""
+    if wind_speed is None:
+        return dict(wind_speed_m_s=0.0, wind_from_deg=None, wind_feedforward=False, gusts=False)
+    direction = float(np.mod(waves_from_deg if wind_from_deg is None else wind_from_deg, 360.0))
+    return dict(
+        wind_speed_m_s=float(wind_speed),
+        # A tiny negative angle rounds to 360 itself.
+        wind_from_deg=0.0 if direction >= 360.0 else direction,
+        wind_feedforward=dp.wind is not None,
+        gusts=bool(gusts),
+    )
+
+
+def wind_statistics(run, keep) -> dict:
+    """The wind over the samples `keep` (a mask of the run's times): mean and peak speed at
+    10 m [m/s] and the mean wind force on the vessel, body X, Y [kN] and N [kN·m]; empty
+    for a run without a wind."""
+    if getattr(run.signals, "wind_speed", None) is None:
+        return {}
+    speed = np.asarray(run.signals.wind_speed)[keep]
+    force = np.mean(np.asarray(run.signals.wind_force)[keep], axis=0)
+    return {
+        "wind_speed_mean_m_s": float(np.mean(speed)),
+        "wind_speed_max_m_s": float(np.max(speed)),
+        "wind_force_mean_kn": [float(x) / 1e3 for x in force],
+    }
+
+
+def check_wind(wind_speed, wind_from_deg) -> None:
+    """wind_speed [m/s] None or finite and >= 0, wind_from_deg [deg] None or finite;
+    ValueError naming the argument."""
+    if wind_speed is not None and not 0 <= wind_speed < np.inf:
+        raise ValueError(f"wind_speed must be >= 0 m/s and finite (or None), got {wind_speed}")
+    if wind_from_deg is not None and not np.isfinite(wind_from_deg):
+        raise ValueError(f"wind_from_deg must be finite (or None), got {wind_from_deg}")
+
+
 def _check_inputs(cases, duration, hs, tp, dt, wire_length, wetted):
     if wetted not in WETTED:
         raise ValueError(f"wetted must be one of {list(WETTED)}, got {wetted!r}")
@@ -101,6 +142,10 @@ def run_case_study(
     payload: PayloadParams | None = None,
     wire_length: float = WIRE_LENGTH,
     wetted: str = "bottom",
+    wind_speed: float | None = None,
+    wind_from_deg: float | None = None,
+    wind_feedforward: bool = True,
+    gusts: bool = True,
 ) -> CaseStudyResult:
     """Run the case study; returns the runs and the summary (see `summarise`).
 
@@ -115,19 +160,26 @@ def run_case_study(
     `default_crane_controller`'s gains). payload: the load on the wire (default:
     `reference_payload()`, 100 t of steel); wire_length: the wire's unstretched length [m].
     wetted: where the wave pressure acts, "bottom" (the paper's, MODEL.md §8) or "hull"
-    (the whole wetted box; `vesselsim.reference.WETTED`).
+    (the whole wetted box; `vesselsim.reference.WETTED`). wind_speed: the NPD wind's mean
+    speed at 10 m [m/s] (None: no wind), from `wind_from_deg` (compass; default where the
+    waves come from), with its gusts unless `gusts` is False; wind_feedforward: the
+    default DP feeds the anemometer's wind forward (a `dp` given is used as it is).
     """
     if isinstance(cases, str):
         cases = (cases,)
     cases = tuple(cases)
     _check_inputs(cases, duration, hs, tp, dt, wire_length, wetted)
+    check_wind(wind_speed, wind_from_deg)
     payload = reference_payload() if payload is None else payload
     if not isinstance(payload, PayloadParams):
         raise ValueError(f"payload must be a PayloadParams, got {type(payload).__name__}")
-    env = reference_environment(seed, hs, tp, waves_from_deg)
+    env = reference_environment(seed, hs, tp, waves_from_deg, wind_speed, wind_from_deg, gusts)
     if dp is None:
         dp = default_dp_controller(
-            tp=tp, schedule=case_study_schedule(), start=case_study_initial()
+            tp=tp,
+            schedule=case_study_schedule(),
+            start=case_study_initial(),
+            wind_feedforward=wind_feedforward and wind_speed is not None,
         )
 
     def wire(attached):
@@ -146,7 +198,8 @@ def run_case_study(
         check_crane_design(crane_design, crane.setpoint.shape[0])
         inertia = joint_inertia(models[0].multibody, crane.setpoint)
         crane = apply_crane_design(crane_design, crane, inertia)
-    states = [initial_closed_loop_state(m, dp, None, crane) for m in models]
+    # The feed-forward's anemometer filter starts on the reading at t = 0.
+    states = [initial_closed_loop_state(m, dp, None, crane, env=env) for m in models]
     ts = jnp.arange(0.0, duration + dt / 2, dt)
     tol = jnp.asarray([rtol, atol])
     # The tolerances reach the solver inside the solve (`with_tolerances`, array leaves),
@@ -196,6 +249,7 @@ def run_case_study(
         tp_s=float(tp),
         waves_from_deg=float(waves_from_deg),
         wetted=wetted,
+        **wind_parameters(wind_speed, wind_from_deg, waves_from_deg, dp, gusts),
         payload_mass_kg=float(payload.mass),
         wire_length_m=float(wire_length),
         save_interval_s=float(dt),
@@ -233,7 +287,9 @@ def summarise(run: ClosedLoopRun, loaded: bool, dt: float, window=WINDOW) -> dic
     """The summary.json figures of one case (SI; `_deg` keys in degrees).
 
     Window statistics over `window` (clipped to the run); energy and peak power over the
-    whole run; crane joint errors q_c − q_cd RMS over the whole run.
+    whole run; crane joint errors q_c − q_cd RMS over the whole run. A run with a wind
+    adds the window's mean and peak wind speed at 10 m [m/s] and mean wind force on the
+    vessel, body X, Y [kN] and N [kN·m].
     """
     t = np.asarray(run.t)
     keep = (t >= window[0]) & (t <= window[1])
@@ -259,6 +315,7 @@ def summarise(run: ClosedLoopRun, loaded: bool, dt: float, window=WINDOW) -> dic
         "crane_joint_error_rms_deg": [float(v) for v in np.rad2deg(rms(crane_error))],
         "window_s": [float(t[keep][0]), float(t[keep][-1])],
     }
+    out.update(wind_statistics(run, keep))
     if loaded:
         tension = np.linalg.norm(np.asarray(run.signals.tip_force), axis=1)[keep]
         out["tension_mean_kn"] = float(np.mean(tension)) / 1e3

@@ -2,7 +2,9 @@
 
 Inputs are a `CaseStudyResult` whose runs hold NumPy arrays with a leading time axis.
 Angles are radians in the runs and degrees on the figures; power is W in the runs and kW
-on the figures. Positions are NED [m] (D positive down), velocities body axes.
+on the figures, forces N and kN. Positions are NED [m] (D positive down), velocities and
+the wind's load body axes. The wind figure (`fig_wind`, not in the paper) is drawn for a
+run with a wind.
 """
 
 from __future__ import annotations
@@ -40,6 +42,12 @@ FIGURES = {
     ),
     "fig20_tension": ("Fig. 20", "Wire tension of the loaded case, top element and all elements"),
     "fig21_wire_shape": ("Fig. 21", "Wire shape in N-E-D, tip (node 0) to payload, snapshots"),
+    # Not in the paper (None): the paper's runs have no wind.
+    "fig_wind": (
+        None,
+        "Wind speed at 10 m, and the wind's force and moment on hull and crane (body axes) "
+        "against the DP's feed-forward, where it has one",
+    ),
 }
 
 
@@ -74,6 +82,15 @@ def _has_wire(run) -> bool:
     )
 
 
+def has_wind(run) -> bool:
+    """Whether the run blew a wind (its signals hold the wind's speed and load)."""
+    signals = run.signals
+    return (
+        getattr(signals, "wind_speed", None) is not None
+        and getattr(signals, "wind_force", None) is not None
+    )
+
+
 def skipped_figures(result) -> dict[str, str]:
     """name -> why the figure is not drawn for this result (empty when all are drawn)."""
     skipped = {}
@@ -85,6 +102,8 @@ def skipped_figures(result) -> dict[str, str]:
     if "loaded" not in cases or not _has_wire(result.runs["loaded"]):
         for name in ("fig20_tension", "fig21_wire_shape"):
             skipped[name] = "needs the loaded case with its wire signals"
+    if not any(has_wind(_runs(result)[c]) for c in cases):
+        skipped["fig_wind"] = "the run has no wind"
     return skipped
 
 
@@ -393,6 +412,58 @@ def figure_wire_shape(result, window=WIRE_WINDOW, snapshots: int = WIRE_SNAPSHOT
     return fig
 
 
+#: The wind figure's load rows: (label, column of the (X, Y, N) signals, scale).
+WIND_ROWS = (
+    ("Wind force X [kN]", 0, 1e-3),
+    ("Wind force Y [kN]", 1, 1e-3),
+    ("Wind moment N [kN·m]", 2, 1e-3),
+)
+
+
+def figure_wind(result):
+    """Wind speed at 10 m [m/s] and the wind's load on hull and crane, body X, Y [kN] and
+    N [kN·m]; with a feed-forward, minus its command (dashed: it overlays the load it
+    cancels) and the speed of the DP's filtered anemometer reading. One column per case
+    with a wind."""
+    plt = pyplot()
+    cases = [c for c in _cases(result) if has_wind(_runs(result)[c])]
+    fig, axes = plt.subplots(
+        1 + len(WIND_ROWS), len(cases), figsize=(6.5 * len(cases), 9), sharex=True, squeeze=False
+    )
+    for col, case in enumerate(cases):
+        run = _runs(result)[case]
+        t = np.asarray(run.t)
+        signals = run.signals
+        ax = axes[0, col]
+        ax.plot(t, np.asarray(signals.wind_speed), lw=0.8, label="true, gusts included")
+        measured = getattr(signals, "measured_wind", None)
+        if measured is not None:
+            speed = np.linalg.norm(np.asarray(measured), axis=1)
+            ax.plot(t, speed, "--", lw=1.0, label="DP's filtered anemometer")
+        ax.set_ylabel("Wind speed at 10 m [m/s]")
+        ax.set_title(case)
+        ax.legend(loc="best", fontsize=8)
+        _grid(ax)
+        load = np.asarray(signals.wind_force)
+        feedforward = getattr(signals, "wind_feedforward", None)
+        for row, (label, i, scale) in enumerate(WIND_ROWS, start=1):
+            ax = axes[row, col]
+            ax.plot(t, load[:, i] * scale, lw=0.8, label="wind on hull + crane")
+            if feedforward is not None:
+                ax.plot(
+                    t, -np.asarray(feedforward)[:, i] * scale, "--", lw=1.0, label="− feed-forward"
+                )
+            ax.set_ylabel(label)
+            _grid(ax)
+        if feedforward is not None:
+            axes[1, col].legend(loc="best", fontsize=8)
+        axes[-1, col].set_xlabel("Time [s]")
+    _share_rows(axes)
+    fig.suptitle("Wind at 10 m and its load on the vessel, body axes")
+    fig.tight_layout()
+    return fig
+
+
 _DRAW = {
     "fig15_positions": figure_positions,
     "fig16_velocities": figure_velocities,
@@ -401,13 +472,14 @@ _DRAW = {
     "fig19_roll_spectrum": figure_roll_spectrum,
     "fig20_tension": figure_tension,
     "fig21_wire_shape": figure_wire_shape,
+    "fig_wind": figure_wind,
 }
 
 
 def write_figures(result, out_dir) -> dict[str, Path]:
     """Draw the figures of `FIGURES` into `out_dir` as `<name>.png`; returns name -> path.
 
-    Figures that need a case this run lacks are left out (see `skipped_figures`).
+    Figures that need a case or a wind this run lacks are left out (see `skipped_figures`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

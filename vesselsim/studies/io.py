@@ -3,8 +3,8 @@
 `write_results` writes an output directory: `results.nc` (every saved signal, dims
 ("case", "time", component)), `summary.json` (`CaseStudyResult.summary`), the figures of
 `studies.figures` and `report.md`. Frames: positions NED [m] (D positive down),
-velocities in body axes (x forward, y starboard, z down). Angles are radians in the files
-and degrees in the report and figures.
+velocities and the wind's load in body axes (x forward, y starboard, z down), the measured
+wind NED. Angles are radians in the files and degrees in the report and figures.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ AXES = ("N", "E", "D")
 BODY_AXES = ("x", "y", "z")
 DP_NED = ("N", "E", "yaw")
 DP_BODY = ("surge", "sway", "yaw")
+HORIZONTAL = ("N", "E")
 
 #: Paper's static heel of the loaded case [deg] and MODEL.md §12's hydrostatic value of
 #: the reconstructed 100 t payload [deg].
@@ -181,6 +182,35 @@ _VARIABLES = {
         "m",
         "wire node positions 1..N_e, NED (the last node carries the payload)",
     ),
+    # The wind's, in a run with a wind (the feed-forward's with one).
+    "wind_speed": (
+        "signals.wind_speed",
+        None,
+        None,
+        "m s-1",
+        "true wind speed at 10 m, gusts included",
+    ),
+    "wind_force": (
+        "signals.wind_force",
+        None,
+        ("dp_body", DP_BODY),
+        "N, N, N m",
+        "wind force and moment on hull and crane, body axes (X, Y, N)",
+    ),
+    "wind_feedforward": (
+        "signals.wind_feedforward",
+        None,
+        ("dp_body", DP_BODY),
+        "N, N, N m",
+        "DP wind feed-forward command, body axes (X, Y, N)",
+    ),
+    "measured_wind": (
+        "signals.measured_wind",
+        None,
+        ("horizontal", HORIZONTAL),
+        "m s-1",
+        "the DP's low-passed anemometer wind velocity, NED north and east",
+    ),
 }
 
 
@@ -298,6 +328,8 @@ def to_dataset(result):
     if "wire_position" in data:
         n = data["wire_position"].shape[2]
         coords["node"] = ("node", np.arange(1, n + 1), {"long_name": "wire node (0 is the tip)"})
+    if "measured_wind" in data:
+        coords["horizontal"] = ("horizontal", list(HORIZONTAL), {"long_name": "NED axis"})
     attrs = {k: _attr(v) for k, v in result.info.items()}
     attrs.update(
         title=TITLE,
@@ -618,6 +650,8 @@ def _info_rows(info: dict) -> list[list[str]]:
         "save_interval_s": "s",
         "wall_time_s": "s",
         "compile_time_s": "s",
+        "wind_speed_m_s": "m/s",
+        "wind_from_deg": "deg",
     }
     return [[k, _format_value(v), units.get(k, "")] for k, v in info.items()]
 
@@ -649,12 +683,14 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
     lines += ["", "## Figures", ""]
     skipped = figures.skipped_figures(result)
     for name, (paper_fig, caption) in figures.FIGURES.items():
+        # A figure not in the paper (the wind's) goes by its name.
+        label, cf = (paper_fig, f" (cf. paper {paper_fig})") if paper_fig else (name, "")
         if name in figure_paths:
             rel = Path(os.path.relpath(Path(figure_paths[name]), out)).as_posix()
-            lines += [f"![{paper_fig}]({rel})", "", f"*{caption} (cf. paper {paper_fig}).*", ""]
+            lines += [f"![{label}]({rel})", "", f"*{caption}{cf}.*", ""]
         else:
             why = skipped.get(name, "not drawn")
-            lines += [f"*{paper_fig} ({caption}): not drawn: {why}.*", ""]
+            lines += [f"*{label} ({caption}): not drawn: {why}.*", ""]
     lines += ["## Against the paper", ""]
     for f in paper_findings(result):
         lines.append(

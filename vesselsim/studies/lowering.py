@@ -52,6 +52,7 @@ from ..system import (
 from ..winch import WinchParams
 from ..wire import WireState, hanging_initial_state, tip_loads
 from . import validity
+from .case_study import check_wind, wind_parameters, wind_statistics
 from .lowering_io import write_lowering  # noqa: F401  (the study's writer, re-exported)
 
 #: Time the loop gets after the nominal end of the payout before the hold [s]: the
@@ -276,6 +277,10 @@ def run_lowering(
     gains: WinchGains | None = None,
     rtol: float = 3e-4,
     atol: float = 3e-4,
+    wind_speed: float | None = None,
+    wind_from_deg: float | None = None,
+    wind_feedforward: bool = True,
+    gusts: bool = True,
 ) -> LoweringResult:
     """Lower the reference payload to `depth` and hold it; returns the run and summary.
 
@@ -288,19 +293,23 @@ def run_lowering(
     surface at the start. dt: the save interval [s] (in (0, 1]). progress: a progress bar.
     winch: the drum and drive (default `WinchParams()`); gains: the winch controller
     (default `WinchGains()`). rtol, atol: the solver's tolerances (as the case study's).
+    wind_speed: the NPD wind's mean speed at 10 m [m/s] (None: no wind), from
+    `wind_from_deg` (compass; default where the waves come from), with its gusts unless
+    `gusts` is False; wind_feedforward: the DP feeds the anemometer's wind forward.
 
     The run lasts the payout (distance / speed), `SETTLE` s and `hold` s, rounded up to
     whole chunks of the solve. ValueError naming the argument for a bad input, among them
     a depth that needs more wire than the drum holds.
     """
     _check_inputs(depth, speed, hold, start_height, payload_mass, hs, tp, heading, seed, dt)
+    check_wind(wind_speed, wind_from_deg)
     winch = WinchParams() if winch is None else winch
     gains = WinchGains() if gains is None else gains
     _check_winch(winch, gains, speed)
     depth, speed, hold = float(depth), float(speed), float(hold)
     if not ahc:
         gains = eqx.tree_at(lambda g: g.compensation, gains, jnp.zeros(()))
-    dp = default_dp_controller(tp=tp)
+    dp = default_dp_controller(tp=tp, wind_feedforward=wind_feedforward and wind_speed is not None)
 
     start, target = lowering_lengths(depth, start_height, payload_mass, dp)
     _check_lengths(depth, speed, target, payload_mass, winch)
@@ -310,8 +319,10 @@ def run_lowering(
     q_unloaded = initial_closed_loop_state(reference_model(wire=reference_wire(attached=0.0)), dp).q
     crane = default_crane_controller(model.multibody, q_unloaded[6:])
     loop = WinchLoop(winch, gains, PayoutPlan(target.length, speed))
-    state = with_winch_at_rest(model, initial_closed_loop_state(model, dp, None, crane), loop)
-    env = reference_environment(seed, hs, tp, heading)
+    env = reference_environment(seed, hs, tp, heading, wind_speed, wind_from_deg, gusts)
+    # The feed-forward's anemometer filter starts on the reading at t = 0.
+    state = initial_closed_loop_state(model, dp, None, crane, env=env)
+    state = with_winch_at_rest(model, state, loop)
 
     lowered = (target.length - start.length) / speed
     ts, count = _time_grid(lowered + SETTLE + hold, dt)
@@ -341,6 +352,8 @@ def run_lowering(
         static_tension_n=target.tension,
         slack_limit_n=SLACK_FRACTION * air_weight(payload_mass, target.length),
     )
+    wind = wind_parameters(wind_speed, wind_from_deg, heading, dp, gusts)
+    info.update(wind)
     summary = summarise(run, depth, speed, info)
     summary.update(
         depth_m=depth,
@@ -349,6 +362,7 @@ def run_lowering(
         hs_m=float(hs),
         tp_s=float(tp),
         heading_deg=float(heading),
+        **wind,
         payload_mass_kg=float(payload_mass),
         seed=int(seed),
         hold_s=hold,
@@ -381,7 +395,8 @@ def summarise(run: ClosedLoopRun, depth: float, speed: float, info: dict) -> dic
     it holds the compensating motion too. depth_error_pct: 100 (reached − depth) / depth.
     dynamic_amplification: the run's maximum tension over the static tension at depth;
     hold_dynamic_amplification: the same of the hold's maximum.
-    slack_events: how often the top tension falls below the slack line.
+    slack_events: how often the top tension falls below the slack line. With a wind, its
+    mean and peak speed and mean force over the hold (`case_study.wind_statistics`).
     """
     t = np.asarray(run.t)
     tension = np.asarray(run.signals.tension)[:, 0]
@@ -423,6 +438,7 @@ def summarise(run: ClosedLoopRun, depth: float, speed: float, info: dict) -> dic
         "drum_power_rms_kw": float(rms(np.asarray(run.signals.drum_power))) / 1e3,
         "motor_energy_kwh": float(np.asarray(winch.motor_energy)[-1]) / 3.6e6,
         "regenerated_energy_kwh": float(np.asarray(winch.regenerated_energy)[-1]) / 3.6e6,
+        **wind_statistics(run, hold),
     }
 
 

@@ -2,7 +2,8 @@
 
 Frames and units: NED [m] (z down, the calm surface at z = 0: the payload's depth is its
 z), angles in radians in results.nc and degrees in the report, power W in the file and
-kW on the figures, tension N in the file and kN on the figures and in the summary.
+kW on the figures, tension N in the file and kN on the figures and in the summary. A run
+with a wind adds its speed and its load on the vessel (body axes) and the wind figure.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..user_input import replaced_folder
-from .figures import pyplot
+from .figures import figure_wind, has_wind, pyplot
 from .io import _attr, _format_value, _jsonable, _markdown_table, _write_text_atomic
 
 TITLE = "vesselsim lowering: a payload lowered through the splash zone by the crane's winch"
@@ -33,6 +34,8 @@ FIGURES = {
     "fig3_heave": "Heave of the crane tip and of the payload about their means over the hold",
     "fig4_drum_power": "Power of the winch drive (positive motoring, negative regenerating) "
     "and its motor and regenerated energy",
+    "fig_wind": "Wind speed at 10 m, and the wind's force and moment on hull and crane "
+    "(body axes) against the DP's feed-forward, where it has one",
 }
 
 #: Units of the summary's entries (the rest carry theirs in the name or have none).
@@ -41,6 +44,7 @@ UNITS = {
     "hold_dynamic_amplification": "-",
     "slack_events": "-",
     "payout_speed_error_rms": "m/s",
+    "wind_force_mean_kn": "kN, kN, kN·m",
     "heave_reduction": "-",
     "real_time_factor": "sim s / wall s",
     "steps": "-",
@@ -102,6 +106,14 @@ def series(result) -> dict[str, tuple[np.ndarray, str, str]]:
         "vessel_pitch": (q[:, 4], "rad", "vessel pitch angle θ"),
         "vessel_heading": (q[:, 5], "rad", "vessel heading ψ (yaw)"),
     }
+    if has_wind(run):
+        force = np.asarray(run.signals.wind_force)
+        out.update(
+            wind_speed=(run.signals.wind_speed, "m s-1", "true wind speed at 10 m, gusts included"),
+            wind_force_surge=(force[:, 0], "N", "wind force on hull and crane, body x (surge)"),
+            wind_force_sway=(force[:, 1], "N", "wind force on hull and crane, body y (sway)"),
+            wind_moment_yaw=(force[:, 2], "N m", "wind yaw moment on hull and crane, body z"),
+        )
     return {k: (np.asarray(v, dtype=float), u, n) for k, (v, u, n) in out.items()}
 
 
@@ -203,19 +215,27 @@ def figure_drum_power(result):
     return fig
 
 
+def _figure_wind(result):
+    return figure_wind({"lowering": result.run})
+
+
 _DRAW = {
     "fig1_tension": figure_tension,
     "fig2_payout_depth": figure_payout_depth,
     "fig3_heave": figure_heave,
     "fig4_drum_power": figure_drum_power,
+    "fig_wind": _figure_wind,
 }
 
 
 def write_figures(result, out_dir) -> dict[str, Path]:
-    """The PNG figures of `FIGURES` into `out_dir`; name -> path."""
+    """The PNG figures of `FIGURES` into `out_dir` (the wind's only with a wind); name ->
+    path."""
     plt = pyplot()
     paths = {}
     for name, draw in _DRAW.items():
+        if name == "fig_wind" and not has_wind(result.run):
+            continue
         fig = draw(result)
         paths[name] = Path(out_dir) / f"{name}.png"
         fig.savefig(paths[name], dpi=110)
@@ -255,6 +275,8 @@ TABLE = (
     "drum_power_rms_kw",
     "motor_energy_kwh",
     "regenerated_energy_kwh",
+    "wind_speed_mean_m_s",
+    "wind_force_mean_kn",
 )
 
 
