@@ -28,6 +28,7 @@ def loop():
     return model, reference_environment(seed=2), ctrl, state0, hold
 
 
+@pytest.mark.slow  # two compiled 400-step solves, about a minute
 def test_fixed_steps_save_the_states_of_diffeqsolve_with_a_constant_step(loop):
     model, env, ctrl, state0, hold = loop
     fixed = solve_closed_loop_fixed(model, env, ctrl, state0, TS, hold, steps_per_save=20)

@@ -52,6 +52,7 @@ def paid_out_states():
     return out
 
 
+@pytest.mark.slow  # three tight-tolerance bench solves, about 40 s
 @pytest.mark.parametrize("target", [20.0, 40.0, 60.0])
 def test_held_at_each_payout_the_top_tension_is_the_wet_weight(paid_out_states, target):
     bench, state = paid_out_states[target]
@@ -67,6 +68,7 @@ def test_held_at_each_payout_the_top_tension_is_the_wet_weight(paid_out_states, 
     assert float(bench_signals(bench, DURATION, state)[3]) == pytest.approx(expected, rel=5e-3)
 
 
+@pytest.mark.slow  # the same solves
 @pytest.mark.parametrize("target", [20.0, 40.0, 60.0])
 def test_held_at_each_payout_the_stretch_is_the_elastic_one(paid_out_states, target):
     bench, state = paid_out_states[target]
@@ -94,6 +96,7 @@ def test_wire_on_the_drum_and_out_of_it_stays_the_same(paid_out_states):
         assert (out + drum) == pytest.approx(MU * capacity, rel=1e-9)
 
 
+@pytest.mark.slow  # a tight-tolerance lowering, about 20 s
 def test_the_energy_audit_closes_over_a_lowering_with_a_swinging_payload():
     """60 s: the drive lowers from 20 m to 35 m at 0.5 m/s while the wire, started 0.1 rad
     off the vertical, swings. Motor work = change of kinetic, elastic, gravitational and

@@ -138,6 +138,7 @@ def _assert_close(actual, expected, rel):
     assert np.all(np.abs(actual - expected) <= rel * scale), np.max(np.abs(actual - expected))
 
 
+@pytest.mark.slow  # a two-worker cluster compiling beside this process: minutes on two cores
 def test_the_stacked_blocks_are_each_experiments_own_in_order(blocks):
     r, jac = blocks.two
     assert r.shape == (2 * 4 * SAMPLES,) and jac.shape == (2 * 4 * SAMPLES, 3)
@@ -150,6 +151,7 @@ def test_the_stacked_blocks_are_each_experiments_own_in_order(blocks):
     _assert_close(jac, np.concatenate([jac_a, jac_b]), 1e-10)
 
 
+@pytest.mark.slow  # the module's cluster (see above)
 def test_the_blocks_are_the_same_bit_for_bit_on_one_worker_and_on_two(blocks):
     first, second = sorted(blocks.ran)
     # (blocks in the one-worker run, blocks in the two-worker run) on each worker.
@@ -165,6 +167,7 @@ def test_the_blocks_are_the_same_bit_for_bit_on_one_worker_and_on_two(blocks):
     _assert_close(jac_two, jac_here, 1e-10)
 
 
+@pytest.mark.slow  # the module's cluster (see above)
 def test_the_distributed_jacobian_is_the_derivative_of_the_residuals(
     client, experiments, fixed, x0
 ):
@@ -178,6 +181,7 @@ def test_the_distributed_jacobian_is_the_derivative_of_the_residuals(
     assert_jvp_matches_central_differences(cost, jnp.asarray(x0), [1e-4, 1e-4, 1e-4], 1e-7)
 
 
+@pytest.mark.slow  # the module's cluster (see above)
 def test_a_fit_of_two_experiments_on_the_cluster_finds_the_damping(client, experiments):
     """From 30 % low (identify's default start), the data being the truth plus noise of
     the fit's own σ: each estimate within three of its standard errors of the truth."""
