@@ -646,7 +646,7 @@ def figure_capability(rows, speeds, limits: Limits):
         f"DP capability: mean wind at 10 m [m/s] held within {limits.max_footprint_m:g} m,\n"
         "by the direction it comes from relative to the bow"
     )
-    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12))
+    fig.legend(loc="lower left", bbox_to_anchor=(0.01, 0.01), fontsize=8)
     return fig
 
 
