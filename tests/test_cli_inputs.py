@@ -373,7 +373,7 @@ def test_the_wind_options_parse_and_wrap_without_a_run():
     assert cli._wind_from(args) == 270.0
     assert (args.wind_feedforward, args.gusts) == (True, True)
     for deg, wrapped in ((720.0, 0.0), (-1e-20, 0.0), (359.5, 359.5), (-370.0, 350.0)):
-        assert cli._compass(deg) == wrapped
+        assert ui.compass(deg) == wrapped
     args = parser.parse_args(["lowering", "--heading", "400", "--wind-speed", "3"])
     assert cli._wind_from(args) == 40.0
     args = parser.parse_args(["manoeuvre", "--no-wind-feedforward", "--no-gusts"])

@@ -43,16 +43,9 @@ def _check_wind_arguments(args) -> None:
         ui.number("--wind-from", args.wind_from, unit="deg")
 
 
-def _compass(deg: float) -> float:
-    """`deg` wrapped into [0, 360) [deg]."""
-    wrapped = deg % 360.0
-    # A tiny negative angle rounds to 360 itself.
-    return 0.0 if wrapped >= 360.0 else wrapped
-
-
 def _wind_from(args) -> float:
     """Where the wind comes from [deg, compass, in [0, 360)]: --wind-from, else the waves'."""
-    return _compass(args.waves_from if args.wind_from is None else args.wind_from)
+    return ui.compass(args.waves_from if args.wind_from is None else args.wind_from)
 
 
 def _wind_keywords(args) -> dict:

@@ -88,6 +88,13 @@ def number(
     return x
 
 
+def compass(deg: float) -> float:
+    """A direction [deg] wrapped into [0, 360) (−90 is 270)."""
+    wrapped = float(deg) % 360.0
+    # A tiny negative angle rounds to 360 itself.
+    return 0.0 if wrapped >= 360.0 else wrapped
+
+
 def integer(name: str, value, *, low: int | None = None, high: int | None = None) -> int:
     """`value` as an int in [low, high]; ValueError naming `name` otherwise."""
     if isinstance(value, bool) or not isinstance(value, int):

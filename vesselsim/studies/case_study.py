@@ -44,6 +44,7 @@ from ..simulate import (
     solver_name,
 )
 from ..system import ClosedLoopRun, DPController, initial_closed_loop_state
+from ..user_input import compass
 from ..wire import PayloadParams
 from . import validity
 
@@ -74,11 +75,9 @@ def wind_parameters(wind_speed, wind_from_deg, waves_from_deg, dp, gusts) -> dic
     without a wind), wind_feedforward (whether `dp` feeds the wind forward) and gusts."""
     if wind_speed is None:
         return dict(wind_speed_m_s=0.0, wind_from_deg=None, wind_feedforward=False, gusts=False)
-    direction = float(np.mod(waves_from_deg if wind_from_deg is None else wind_from_deg, 360.0))
     return dict(
         wind_speed_m_s=float(wind_speed),
-        # A tiny negative angle rounds to 360 itself.
-        wind_from_deg=0.0 if direction >= 360.0 else direction,
+        wind_from_deg=compass(waves_from_deg if wind_from_deg is None else wind_from_deg),
         wind_feedforward=dp.wind is not None,
         gusts=bool(gusts),
     )

@@ -19,6 +19,7 @@ from ..reference import (
     reference_model,
 )
 from ..simulate import simulate_dp
+from .case_study import wind_statistics
 
 
 def observer_wave_ratio(run, dt: float, band=(0.1, 0.3), after: float = 200.0) -> list:
@@ -42,20 +43,10 @@ def observer_wave_ratio(run, dt: float, band=(0.1, 0.3), after: float = 200.0) -
 
 
 def wind_summary(run, after: float = 200.0) -> dict:
-    """The wind's figures of a run after `after` s: mean and peak wind speed at 10 m
-    [m/s], the mean wind force on the vessel [kN, kN, kN·m], the horizontal position
-    error's RMS [m] and the peak thrust of any thruster [kN]."""
-    t = np.asarray(run.t)
-    keep = settled(t, after)
-    out = {}
-    if run.signals.wind_speed is not None:
-        speed = np.asarray(run.signals.wind_speed)[keep]
-        force = np.asarray(run.signals.wind_force)[keep]
-        out.update(
-            wind_speed_mean_m_s=float(np.mean(speed)),
-            wind_speed_max_m_s=float(np.max(speed)),
-            wind_force_mean_kn=[float(x) / 1e3 for x in np.mean(force, axis=0)],
-        )
+    """The wind's figures of a run after `after` s (`case_study.wind_statistics`: mean and
+    peak wind speed at 10 m, mean wind force) and the peak thrust of any thruster [kN]."""
+    keep = settled(np.asarray(run.t), after)
+    out = wind_statistics(run, keep)
     thrust = np.abs(np.asarray(run.signals.thrust))[keep]
     out["peak_thrust_kn"] = float(np.max(thrust)) / 1e3
     return out
