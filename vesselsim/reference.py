@@ -14,18 +14,24 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .constants import GRAVITY, RHO_WATER, STEEL_DENSITY
-from .control.allocation import ThrustAllocation
 from .control.crane import CraneController, default_crane_controller
-from .control.dp import default_dp_gains
-from .control.observer import default_observer_gains
-from .control.reference_filter import StepSchedule, vessel_reference_filter
-from .control.thrust_control import default_thrust_gains
-from .control.wind_feedforward import WindFeedforward
+from .control.reference_filter import StepSchedule
 from .hydro.hull import BoxHull
 from .hydro.model import Environment, Hydrodynamics
 from .hydro.sea import sea_state
 from .hydro.waves import box_bottom_grid, wetted_box
 from .multibody import Link, Multibody, RigidBody
+from .scenario import (
+    WIND_KEY_SALT,
+    Layout,
+    Lowering,
+    Scenario,
+    Sea,
+    Solver,
+    WindSpec,
+    design_dp,
+    design_mass_damping3,
+)
 from .system import DPController, VesselModel
 from .thrusters import ThrusterParams, duct_fluid_mass
 from .wind.field import wind_field
@@ -144,8 +150,6 @@ SUPERSTRUCTURE = (30.0, 12.0)
 SUPERSTRUCTURE_FORWARD = 38.5
 #: The crane links in the wind: 1 m cylinders (the links' mass model), drag coefficient.
 LINK_DRAG_COEFFICIENT = 1.2
-#: Wind-field seeds are the sea's, folded with this, so wind and waves are independent.
-WIND_KEY_SALT = 0x57494E44
 
 
 def reference_hull_windage() -> HullWindage:
@@ -292,12 +296,7 @@ def reference_mass_damping3() -> tuple[Float[Array, "3"], Float[Array, "3"]]:
     D = the linear damping of those DOFs [kg/s, kg/s, kg·m²/s]. Crane and payload are
     left out (19 t + 100 t, under 1 % of the vessel's mass): a design model, not the plant.
     """
-    hydro = reference_hydrodynamics()
-    vessel = reference_vessel()
-    # The CG lies on the body z axis, so I_zz about the CG is I_zz about the origin.
-    rigid = jnp.stack([vessel.mass, vessel.mass, vessel.inertia[2, 2]])
-    idx = jnp.array([0, 1, 5])
-    return rigid + hydro.added_mass[idx], hydro.linear_damping[idx]
+    return design_mass_damping3(reference_model(crane=False))
 
 
 def case_study_initial() -> Float[Array, "3"]:
@@ -434,35 +433,76 @@ def default_dp_controller(
     anti_windup: bool = True,
     wind_feedforward: bool = False,
 ) -> DPController:
-    """The reference thrusters with the default gain recipes of every controller.
+    """The reference thrusters with the default gain recipes of every controller
+    (`vesselsim.scenario.design_dp` on the reference model and thrusters).
 
-    DP gains by pole placement on the 3-DOF mass and damping (`default_dp_gains`), the
-    observer by Fossen's recipe for peak period `tp` [s], thrust PI from the bollard
-    point. start (3,): [N m, E m, ψ rad] (default `case_study_initial()`). The default
-    schedule holds `start` (station keeping). wind_feedforward: feed the anemometer's
-    wind forward through the reference hull's windage (`WindFeedforward`).
+    DP gains by pole placement on the 3-DOF mass and damping, the observer by Fossen's
+    recipe for peak period `tp` [s], thrust PI from the bollard point. start (3,): [N m,
+    E m, ψ rad] (default `case_study_initial()`). The default schedule holds `start`
+    (station keeping). wind_feedforward: feed the anemometer's wind forward through the
+    reference hull's windage (`WindFeedforward`).
     """
-    thrusters = reference_thrusters()
-    allocation = ThrustAllocation.from_thrusters(thrusters)
-    mass3, damping3 = reference_mass_damping3()
-    # The command limit is what allocation can deliver on each axis alone.
-    t_max = np.asarray(allocation.t_max)
-    tau_max = np.abs(np.asarray(allocation.matrix)) @ t_max
-    dp = default_dp_gains(mass3, damping3, tau_max=tau_max, smooth=smooth, anti_windup=anti_windup)
-    start = case_study_initial() if start is None else jnp.asarray(start, dtype=float)
-    if schedule is None:
-        schedule = StepSchedule([1e9], [np.asarray(start)])
-    return DPController(
-        thrusters=thrusters,
-        thrust_gains=default_thrust_gains(thrusters),
-        allocation=allocation,
-        reference=vessel_reference_filter(smooth=smooth),
+    start = case_study_initial() if start is None else start
+    return design_dp(
+        reference_model(),
+        reference_thrusters(),
+        tp=tp,
         schedule=schedule,
         start=start,
-        dp=dp,
-        observer=default_observer_gains(mass3, damping3, tp),
         smooth=smooth,
-        wind=WindFeedforward(reference_hull_windage()) if wind_feedforward else None,
+        anti_windup=anti_windup,
+        wind_feedforward=wind_feedforward,
+    )
+
+
+#: The reference vessel's names of its thrusters and crane joints in the outputs.
+REFERENCE_LAYOUT = Layout(("main_stbd", "main_port", "tunnel"), ("slew", "luff", "jib"))
+
+
+def reference_scenario(
+    *,
+    sea: Sea | None = None,
+    wind: WindSpec | None = None,
+    manoeuvre: bool = True,
+    payload_mass=PAYLOAD_MASS,
+    wire_length=WIRE_LENGTH,
+    wetted: str = "bottom",
+    wave_kinematics: bool = False,
+    solver: Solver | None = None,
+    lowering: Lowering | None = None,
+    crane_design=None,
+    dp: DPController | None = None,
+    smooth: bool = False,
+) -> Scenario:
+    """The paper's scenario (MODEL.md §12–13) as a `Scenario`.
+
+    sea: the JONSWAP sea (default `Sea()`: Hs 1.5 m, Tp 8 s, γ 3, 50 components, from the
+    north, seed 0); wind: None (no wind) or a `WindSpec`; the 0.2 m/s southward current.
+    manoeuvre: the §13 DP manoeuvre from `case_study_initial()` (else station keeping
+    there). payload_mass [kg] on `wire_length` [m] of the reference wire (loaded);
+    wave_kinematics: the waves' water motion on the wire and payload. wetted: where the
+    wave pressure acts ("bottom" or "hull", `reference_hydrodynamics`). solver, lowering,
+    crane_design, dp, smooth: as `Scenario`'s.
+    """
+    wire = reference_wire(
+        payload=reference_payload(payload_mass),
+        length=wire_length,
+        wave_kinematics=wave_kinematics,
+    )
+    return Scenario(
+        model=reference_model(wire=wire, wetted=wetted),
+        thrusters=reference_thrusters(),
+        layout=REFERENCE_LAYOUT,
+        sea=Sea(SEA_HS, SEA_TP, SEA_FROM_DEG, 0, SEA_GAMMA, SEA_COMPONENTS) if sea is None else sea,
+        current=CURRENT,
+        wind=wind,
+        start=tuple(float(x) for x in np.asarray(case_study_initial())),
+        schedule=case_study_schedule() if manoeuvre else None,
+        dp=dp,
+        crane_design=crane_design,
+        solver=Solver() if solver is None else solver,
+        lowering=lowering,
+        smooth=smooth,
     )
 
 
