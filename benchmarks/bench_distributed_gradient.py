@@ -24,6 +24,7 @@ from tuning.design import to_params
 from tuning.distributed_cost import MemberGradients
 from tuning.tune_dp import LOADED_DT, TP, dp_members
 from vesselsim.control.design import default_design
+from vesselsim.reference import reference_scenario
 
 
 def evaluate(workers: int, members, theta):
@@ -44,7 +45,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args()
     dt = LOADED_DT if args.mode == "robust" else DEFAULT_DT
-    members = dp_members(args.mode, args.seeds, args.horizon, dt)
+    members = dp_members(reference_scenario(), args.mode, args.seeds, args.horizon, dt)
     theta = to_params(default_design(), TP)
     print(
         f"DP cost over {len(members)} members ({args.mode}, seeds {args.seeds}), "

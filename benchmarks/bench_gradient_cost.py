@@ -29,7 +29,7 @@ def diffeqsolve_cost(design, batch, dt=0.05):
     import jax
     import jax.numpy as jnp
 
-    from tuning.cost import CostWeights, _weighted, member_terms, steps_per_save
+    from tuning.cost import CostWeights, member_terms, steps_per_save, weighted
     from vesselsim.control.design import apply_design
     from vesselsim.simulate import solve_closed_loop
 
@@ -52,7 +52,7 @@ def diffeqsolve_cost(design, batch, dt=0.05):
             max_steps=steps,
             adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=steps),
         )
-        return _weighted(member_terms(run, batch.ts, ctrl.allocation.t_max), CostWeights())
+        return weighted(member_terms(run, batch.ts, ctrl.allocation.t_max), CostWeights())
 
     members = (batch.models, batch.envs, batch.states, batch.holds, batch.noises)
     return jnp.mean(jax.vmap(one)(members))
@@ -65,8 +65,9 @@ def measure(part: str, horizon: float, seeds: list[int], solve: str) -> dict:
     from tuning.design import from_params, to_params
     from tuning.scenarios import make_batch
     from vesselsim.control.design import default_design
+    from vesselsim.reference import reference_scenario
 
-    batch = make_batch(("unloaded",), seeds, horizon)
+    batch = make_batch(reference_scenario(), ("unloaded",), seeds, horizon)
     theta = to_params(default_design(), 8.0)
 
     def cost(th):

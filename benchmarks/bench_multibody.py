@@ -2,7 +2,7 @@
 
 The subject is the reference model with its wire (`reference_model(wire=True)`): vessel
 plus the 3-joint crane, n = 9, the crane tip and the three thruster points as ports, with
-f_p (momentum_rate=True), as `vesselsim.system._kinematics` asks for it in the explicit
+f_p (momentum_rate=True), as `vesselsim.system.loop_kinematics` asks for it in the explicit
 right-hand side. Each function is jitted and called `--calls` times inside one
 `jax.lax.fori_loop` (each call's input depends on the last call's output, so nothing is
 hoisted out of the loop); the time is the minimum of `--runs` runs, per call. The size of

@@ -5,7 +5,7 @@ VESSELSIM_CACHE_DIR), so a notebook that runs a solve a test already compiled sk
 As the `vesselsim` command does, the tests run with EQX_ON_ERROR=nan (set before equinox
 is imported): JAX caches no program with equinox's host-callback checks
 (tests/test_cli_cache.py), and solve failures are read from diffrax's result codes.
-The XLA:CPU flags of `vesselsim._xla_flags` are set first. The tests run on every CPU the
+The XLA:CPU flags of `vesselsim.xla_flags` are set first. The tests run on every CPU the
 process may use: the batched LAPACK kernels that once deadlocked a closed-loop test on two
 CPUs (jaxlib 0.10.2) are gone from the closed loop (`vesselsim.linalg`), and
 tests/test_cpu_stress.py checks that on two CPUs.
@@ -18,7 +18,7 @@ import tempfile
 
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 
-from vesselsim._xla_flags import add_safe_cpu_flags  # noqa: E402
+from vesselsim.xla_flags import add_safe_cpu_flags  # noqa: E402
 
 # Before any computation; notebook kernels inherit the flags through XLA_FLAGS.
 add_safe_cpu_flags()

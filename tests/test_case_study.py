@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from vesselsim import cli
+from vesselsim.reference import reference_scenario
 from vesselsim.studies.case_study import run_case_study
 
 DURATION = 20.0  # s; the notebook uses the same, to share the compiled solve
@@ -17,8 +18,9 @@ DURATION = 20.0  # s; the notebook uses the same, to share the compiled solve
 
 @pytest.fixture(scope="module")
 def two_runs():
-    first = run_case_study(duration=DURATION, seed=4, progress=False)
-    second = run_case_study(duration=DURATION, seed=4, progress=False)
+    scenario = reference_scenario().with_sea(seed=4)
+    first = run_case_study(scenario, duration=DURATION, progress=False)
+    second = run_case_study(scenario, duration=DURATION, progress=False)
     return first, second
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from vesselsim.reference import REFERENCE_LAYOUT
 from vesselsim.studies import figures, io
 from vesselsim.studies.case_study import CaseStudyResult, summarise
 
@@ -96,7 +97,7 @@ def _result(cases=("loaded", "unloaded"), wind: bool = False) -> CaseStudyResult
         jax_version="0.0",
         backend="cpu",
     )
-    return CaseStudyResult(runs, summary, info)
+    return CaseStudyResult(runs, summary, info, layout=REFERENCE_LAYOUT)
 
 
 @pytest.fixture

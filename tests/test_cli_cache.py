@@ -41,6 +41,19 @@ def test_console_entry_sets_the_nan_mode_unless_the_user_chose_one(tmp_path):
     assert chosen == {"rc": 2, "env": "raise", "eqx": "raise"}
 
 
+def test_a_tuning_subcommand_keeps_the_error_mode_it_had_as_its_own_script(tmp_path):
+    """`vesselsim tune-dp …` runs in equinox's mode of `python -m tuning.tune_dp`: the
+    nan mode is the library's commands' only."""
+    code = """
+        import json, os, sys
+        from vesselsim.cli import console_main
+        sys.argv = ["vesselsim", "tune-dp", "--iterations", "0"]
+        rc = console_main()
+        print(json.dumps({"rc": rc, "env": os.environ.get("EQX_ON_ERROR")}))
+    """
+    assert _run(code, {}, tmp_path) == {"rc": 2, "env": None}
+
+
 _SOLVE = """
     import json, os, pathlib
     import diffrax, equinox as eqx, jax, jax.numpy as jnp

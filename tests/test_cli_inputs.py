@@ -293,8 +293,10 @@ def test_an_earlier_releases_output_folder_is_replaced_and_a_foreign_one_refused
 def test_dp_commands_pass_the_sea_state_on(command, monkeypatch, tmp_path):
     seen = {}
 
-    def run(duration, seed, hs, tp, waves_from, progress):
-        seen.update(duration=duration, seed=seed, hs=hs, tp=tp, waves_from=waves_from)
+    def run(scenario, duration, progress):
+        sea = scenario.sea
+        seen.update(duration=duration, seed=sea.seed, hs=sea.hs, tp=sea.tp)
+        seen.update(waves_from=sea.waves_from_deg)
         raise SimulationError("stopped here")
 
     name = "run_manoeuvre" if command == "manoeuvre" else "run_station_keeping"
@@ -318,11 +320,16 @@ RUNS = {
 
 def _wind_run(command, argv, monkeypatch, tmp_path, capsys):
     """(the run's keyword arguments, the command's first line) of `command argv`, stopped
-    at its run."""
+    at its run; the scenario's wind as the studies' former keywords (absent: no wind)."""
     seen = {}
 
     def stop(*args, **kwargs):
         seen.update(kwargs)
+        scenario = kwargs["scenario"]
+        if scenario.wind is not None:
+            wind = scenario.wind
+            seen.update(wind_speed=wind.speed, wind_from_deg=scenario.wind_from_deg)
+            seen.update(wind_feedforward=wind.feedforward, gusts=wind.gusts)
         raise SimulationError("stopped here")
 
     monkeypatch.setattr(*RUNS[command], stop)
@@ -363,19 +370,22 @@ def test_a_gains_files_dp_gets_the_wind_feedforward_as_asked(
     argv = ["--wind-speed", "12", "--gains", str(gains)]
     argv += [] if feedforward else ["--no-wind-feedforward"]
     seen, _ = _wind_run("case-study", argv, monkeypatch, tmp_path, capsys)
-    assert (seen["dp"].wind is not None) is feedforward
+    assert (seen["scenario"].dp.wind is not None) is feedforward
 
 
 def test_the_wind_options_parse_and_wrap_without_a_run():
+    from vesselsim import options
+    from vesselsim.scenario import WindSpec
+
     parser = cli.build_parser()
     args = parser.parse_args(["case-study", "--wind-speed", "12", "--wind-from", "-90"])
-    cli._check_wind_arguments(args)
-    assert cli._wind_from(args) == 270.0
+    assert options.wind(args) == WindSpec(12.0, 270.0, gusts=True, feedforward=True)
     assert (args.wind_feedforward, args.gusts) == (True, True)
     for deg, wrapped in ((720.0, 0.0), (-1e-20, 0.0), (359.5, 359.5), (-370.0, 350.0)):
         assert ui.compass(deg) == wrapped
-    args = parser.parse_args(["lowering", "--heading", "400", "--wind-speed", "3"])
-    assert cli._wind_from(args) == 40.0
+    args = parser.parse_args(["lowering", "--heading", "-320", "--wind-speed", "3"])
+    # The wind comes from where the waves do: the sea's direction, wrapped once.
+    assert options.sea(args).waves_from_deg == 40.0 and options.wind(args).from_deg is None
     args = parser.parse_args(["manoeuvre", "--no-wind-feedforward", "--no-gusts"])
     assert (args.wind_speed, args.wind_from, args.wind_feedforward, args.gusts) == (
         0.0,
@@ -383,21 +393,29 @@ def test_the_wind_options_parse_and_wrap_without_a_run():
         False,
         False,
     )
-    assert cli._wind_keywords(args) == {}
+    assert options.wind(args) is None
 
 
 def test_the_library_refuses_a_bad_wind_by_name():
+    from vesselsim.reference import reference_scenario
+    from vesselsim.scenario import Lowering, WindSpec
+
     with pytest.raises(ValueError, match="^wind_speed must be"):
-        case_study.run_case_study("unloaded", duration=1.0, wind_speed=-1.0)
+        case_study.run_case_study(reference_scenario(wind=WindSpec(-1.0)), "unloaded", 1.0)
     with pytest.raises(ValueError, match="^wind_from_deg must be finite"):
-        case_study.run_case_study("unloaded", duration=1.0, wind_speed=5.0, wind_from_deg=np.nan)
+        scenario = reference_scenario(wind=WindSpec(5.0, from_deg=np.nan))
+        case_study.run_case_study(scenario, "unloaded", duration=1.0)
     with pytest.raises(ValueError, match="^wind_speed must be"):
-        lowering.run_lowering(wind_speed=np.nan, progress=False)
+        scenario = reference_scenario(wind=WindSpec(np.nan), lowering=Lowering())
+        lowering.run_lowering(scenario, progress=False)
 
 
 def test_a_case_name_is_not_split_into_letters(monkeypatch):
+    from vesselsim.reference import reference_scenario
+
+    scenario = reference_scenario()
     with pytest.raises(ValueError, match="cases must be"):
-        case_study.run_case_study("heavy", duration=1.0)
+        case_study.run_case_study(scenario, "heavy", duration=1.0)
     seen = {}
 
     def stop(cases, *args, **kwargs):
@@ -406,14 +424,15 @@ def test_a_case_name_is_not_split_into_letters(monkeypatch):
 
     monkeypatch.setattr(case_study, "_check_inputs", stop)
     with pytest.raises(SimulationError):
-        case_study.run_case_study("loaded", duration=1.0)
+        case_study.run_case_study(scenario, "loaded", duration=1.0)
     assert seen["cases"] == ("loaded",)
 
 
 def test_the_wetted_surface_reaches_the_model_and_is_checked(monkeypatch, tmp_path):
-    """--wetted offers exactly the reference model's surfaces, reaches `run_case_study`, and
-    a bad surface given to the library is refused by name."""
-    from vesselsim.reference import WETTED
+    """--wetted offers exactly the reference model's surfaces, reaches `run_case_study`'s
+    scenario, and a bad surface given to the library is refused by name."""
+    from vesselsim.reference import WETTED, reference_scenario
+    from vesselsim.studies.common import wetted_surface
 
     action = next(
         a
@@ -430,10 +449,10 @@ def test_the_wetted_surface_reaches_the_model_and_is_checked(monkeypatch, tmp_pa
     monkeypatch.setattr(case_study, "run_case_study", stop)
     argv = ["case-study", "--wetted", "hull", "--duration", "20", "--out", str(tmp_path / "o")]
     assert ui.run_command("vesselsim", cli.main, argv) == ui.EXIT_SOLVE
-    assert seen["wetted"] == "hull"
+    assert wetted_surface(seen["scenario"].model) == "hull"
     monkeypatch.undo()
     with pytest.raises(ValueError, match="wetted must be one of"):
-        case_study.run_case_study("loaded", duration=1.0, wetted="sides")
+        reference_scenario(wetted="sides")
 
 
 def test_a_nan_pose_is_refused_by_the_mass_matrix():
@@ -464,3 +483,195 @@ def test_a_short_station_keeping_run_reports_no_wave_band_ratio_rather_than_fail
 
     assert dp_runs.observer_wave_ratio(run(20.0), 0.25) == [None, None, None]
     assert dp_runs.observer_wave_ratio(run(600.0), 0.25) == pytest.approx([1.0, 1.0, 1.0])
+
+
+# --- One command, one table ------------------------------------------------------------------
+
+#: Every workflow's subcommand, this library's and tuning's (entry points).
+SUBCOMMANDS = [
+    "case-study",
+    "lowering",
+    "demo",
+    "station-keeping",
+    "manoeuvre",
+    "tune-dp",
+    "tune-crane",
+    "tune-ahc",
+    "identify",
+    "monte-carlo",
+    "slurm",
+]
+#: What a --help must not import: the model's and the workflows' heavy modules.
+HEAVY = ("equinox", "diffrax", "optax", "optimistix", "distributed", "xarray", "matplotlib")
+
+_HELPS = """
+import contextlib, io, json, sys
+from vesselsim import cli
+codes, texts = {}, {}
+for argv in [[]] + [[c.name] for c in cli.commands()]:
+    text = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(text):
+            cli.main([*argv, "--help"])
+    except SystemExit as exit_:
+        codes[" ".join(argv)] = exit_.code
+    texts[" ".join(argv)] = text.getvalue()
+heavy = sorted(m for m in sys.modules if m.split(".")[0] in HEAVY or m.startswith("tuning.")
+               or m.startswith("vesselsim.studies"))
+print(json.dumps({"codes": codes, "texts": texts, "heavy": heavy}))
+""".replace("HEAVY", repr(HEAVY))
+
+
+def test_vesselsim_help_lists_every_workflow_and_every_help_is_quick():
+    """`vesselsim --help` names every subcommand with its one line; each `vesselsim X
+    --help` exits 0; none of them imports the model's or the workflows' modules."""
+    done = subprocess.run(
+        [sys.executable, "-c", _HELPS], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "warning" not in done.stderr, done.stderr
+    got = json.loads(done.stdout)
+    assert got["codes"] == {"": 0, **{c: 0 for c in SUBCOMMANDS}}
+    top = " ".join(got["texts"][""].split())
+    for command in cli.commands():
+        assert f"{command.name} {' '.join(command.help.split())}" in top, command.name
+        assert got["texts"][command.name].startswith(f"usage: vesselsim {command.name}")
+    assert [c.name for c in cli.commands()][:5] == SUBCOMMANDS[:5]
+    assert sorted(c.name for c in cli.commands()) == sorted(SUBCOMMANDS)
+    # Only the parsers' modules: tuning.commands (and tuning.slurm, which imports no model).
+    assert set(got["heavy"]) <= {"tuning.commands", "tuning.slurm"}, got["heavy"]
+
+
+def test_the_installed_command_answers_help():
+    done = subprocess.run(
+        [sys.executable, "-m", "vesselsim", "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0 and not done.stderr, done.stderr
+    assert all(name in done.stdout for name in SUBCOMMANDS)
+
+
+def test_the_tuning_commands_are_entry_points_of_tuning_and_the_library_imports_no_tuning():
+    """The tuning subcommands come from entry points (pyproject.toml), and no module under
+    vesselsim/ imports tuning: not by an import statement, not by importlib."""
+    import ast
+    import pathlib
+    from importlib.metadata import entry_points
+
+    points = {p.name: p for p in entry_points(group=cli.COMMANDS_GROUP)}
+    assert sorted(points) == sorted(SUBCOMMANDS[5:])
+    for name, point in points.items():
+        assert point.value.startswith("tuning.") and point.load().name == name
+    root = pathlib.Path(cli.__file__).parent
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module or ""]
+            elif isinstance(node, ast.Call) and node.args:
+                arg = node.args[0]
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                    names = [arg.value] if "import" in ast.unparse(node.func) else []
+            found += [
+                f"{path.relative_to(root)}: {n}" for n in names if n.split(".")[0] == "tuning"
+            ]
+    assert found == []
+    assert len(list(root.rglob("*.py"))) > 20  # the scan saw the library
+
+
+@pytest.fixture
+def nothing_runs_anywhere(nothing_runs, monkeypatch):
+    """`nothing_runs`, and the tuning workflows' runs too."""
+    from tuning import identify, monte_carlo, tune_ahc, tune_crane, tune_dp
+
+    def reached(*args, **kwargs):
+        raise AssertionError("a workflow ran before the input was refused")
+
+    for module, name in [
+        (tune_dp, "tune"),
+        (tune_crane, "tune"),
+        (tune_ahc, "tune"),
+        (monte_carlo, "run_study"),
+        (monte_carlo, "cluster_client"),
+        (identify, "simulate_experiment"),
+    ]:
+        monkeypatch.setattr(module, name, reached)
+
+
+def _takes(command, option: str) -> bool:
+    parser = command.parser()
+    return any(option in action.option_strings for action in parser._actions)
+
+
+#: (option, value, the one message every command that takes the option gives)
+ONE_TABLE = [
+    ("--hs", "31", "--hs must be finite and in [0, 30] m, got 31.0"),
+    ("--hs", "-1", "--hs must be finite and in [0, 30] m, got -1.0"),
+    ("--tp", "0", "--tp must be finite and in (0, 100] s, got 0.0"),
+    ("--heading", "400", "--waves-from/--heading must be finite and in [-360, 360] deg, got 400.0"),
+    ("--payload-mass", "0", "--payload-mass must be finite and in (0, 1e+06] kg, got 0.0"),
+    ("--payload-mass", "2e6", "--payload-mass must be finite and in (0, 1e+06] kg, got 2000000.0"),
+    ("--wire-length", "1", "--wire-length must be finite and in [5, 250] m, got 1.0"),
+    ("--wind-speed", "71", "--wind-speed must be finite and in [0, 70] m/s, got 71.0"),
+    ("--workers", "0", "--workers must be an integer in [1, "),
+]
+
+
+@pytest.mark.parametrize("option, value, message", ONE_TABLE)
+def test_one_table_checks_an_option_alike_on_every_command_that_takes_it(
+    option, value, message, nothing_runs_anywhere, tmp_path, capsys
+):
+    takers = [c for c in cli.commands() if _takes(c, option)]
+    names = {c.name for c in takers}
+    if option in ("--hs", "--tp", "--payload-mass"):
+        assert {"case-study", "lowering", "monte-carlo", "tune-ahc"} <= names, names
+    for command in takers:
+        argv = [command.name, option, value]
+        if _takes(command, "--out"):
+            argv += ["--out", str(tmp_path / command.name)]
+        code = ui.run_command("vesselsim", cli.main, argv)
+        err = capsys.readouterr().err
+        assert code == ui.EXIT_INPUT, (command.name, err)
+        assert err.startswith(f"vesselsim: error: {message}") and err.count("\n") == 1, (
+            command.name,
+            err,
+        )
+    assert len(takers) >= 2
+
+
+def test_the_sea_validity_is_one_check_and_force_runs_it_on_lists_too(
+    nothing_runs_anywhere, tmp_path, capsys
+):
+    """A steep sea is refused alike by a one-sea command and a grid command, naming --hs
+    and --tp; --force lets both go on with the same warning (then the stub stops them)."""
+    for argv in (
+        ["case-study", "--hs", "20", "--tp", "8"],
+        ["monte-carlo", "--hs", "20", "--tp", "8"],
+        ["tune-ahc", "--hs", "20", "--tp", "8"],
+    ):
+        argv += ["--out", str(tmp_path / argv[0])]
+        code = ui.run_command("vesselsim", cli.main, argv)
+        err = capsys.readouterr().err
+        assert code == ui.EXIT_INPUT, err
+        assert err.startswith("vesselsim: error: --hs 20 m, --tp 8 s is outside the model's range")
+        assert "too steep" in err and "--force" in err and err.count("\n") == 1
+        with pytest.raises(AssertionError, match="before the input was refused"):
+            ui.run_command("vesselsim", cli.main, [*argv, "--force"])
+        assert "vesselsim: warning:" in capsys.readouterr().err
+
+
+def test_the_options_defaults_are_the_reference_scenarios():
+    from vesselsim import options, reference
+
+    assert (options.HS, options.TP, options.WAVES_FROM) == (
+        reference.SEA_HS,
+        reference.SEA_TP,
+        reference.SEA_FROM_DEG,
+    )
+    assert (options.PAYLOAD_MASS, options.WIRE_LENGTH) == (
+        reference.PAYLOAD_MASS,
+        reference.WIRE_LENGTH,
+    )
+    assert options.RANGES["--wire-length"].check(reference.WIRE_LENGTH) == reference.WIRE_LENGTH

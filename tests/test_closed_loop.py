@@ -9,7 +9,7 @@ import pytest
 from vesselsim.control.reference_filter import StepSchedule
 from vesselsim.hydro.model import Environment
 from vesselsim.hydro.sea import calm_sea
-from vesselsim.reference import default_dp_controller, reference_model
+from vesselsim.reference import default_dp_controller, reference_model, reference_scenario
 from vesselsim.simulate import simulate_dp, solve_closed_loop
 from vesselsim.studies import dp_runs
 from vesselsim.system import initial_closed_loop_state
@@ -25,7 +25,7 @@ TS = jnp.arange(0.0, DURATION + DT / 2, DT)
 
 @pytest.fixture(scope="module")
 def station_keeping():
-    return dp_runs.run_station_keeping(DURATION, seed=3)
+    return dp_runs.run_station_keeping(reference_scenario().with_sea(seed=3), DURATION)
 
 
 def test_station_keeping_in_the_reference_sea(station_keeping):

@@ -3,7 +3,7 @@ the compiled program calls no LAPACK.
 
 jaxlib 0.10.0–0.10.2 split batched LAPACK kernels (LU, `eigh`) over XLA:CPU's intra-op
 thread pool and wait inside it; with two or more CPUs a vmapped closed-loop solve could
-deadlock (`vesselsim._xla_flags`). vesselsim no longer pins itself to one CPU, because the
+deadlock (`vesselsim.xla_flags`). vesselsim no longer pins itself to one CPU, because the
 closed loop's small solves are closed forms and unrolled factorisations (`vesselsim.linalg`,
 the allocation's Gram solve). The hang was intermittent, so the deterministic guard is the
 grep of the compiled program for LAPACK custom calls; the repeated solves check that the

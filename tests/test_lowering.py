@@ -8,13 +8,15 @@ and the plan are array arguments), and the command's run reuses it too.
 import json
 import math
 
+import equinox as eqx
 import numpy as np
 import pytest
 
 from vesselsim import cli
 from vesselsim import user_input as ui
 from vesselsim.constants import GRAVITY, RHO_WATER, STEEL_DENSITY
-from vesselsim.reference import reference_wire
+from vesselsim.reference import reference_scenario, reference_wire
+from vesselsim.scenario import Lowering, Sea, Solver
 from vesselsim.studies import lowering
 from vesselsim.winch import WinchParams
 
@@ -27,11 +29,32 @@ MU_WET = MU * (1.0 - RHO_WATER / float(WIRE.density))
 # Short enough for the default run: ≈ 15 m of payout at 1 m/s, a 30 s settle and a hold
 # long enough for the compensator's washout to let go of the tip's rise as the payload's
 # buoyancy lifts the vessel.
-SHORT = dict(depth=10.0, speed=1.0, hold=40.0, hs=1.0, progress=False)
+SHORT = dict(depth=10.0, speed=1.0, hold=40.0, hs=1.0)
+
+
+def scenario(payload_mass=100e3, hs=1.5, dt=0.5, **plan):
+    """The reference scenario holding station (no manoeuvre) with the lowering `plan`
+    (`Lowering`'s fields), its sea of Hs `hs` [m] and a payload of `payload_mass` [kg]
+    (one that the payload itself would refuse, 0 or less or NaN, put in past its checks,
+    as a traced or batched value can be), saved every `dt` [s]."""
+    valid = payload_mass > 0 and math.isfinite(payload_mass)
+    base = reference_scenario(
+        sea=Sea(hs=hs),
+        manoeuvre=False,
+        payload_mass=payload_mass if valid else 100e3,
+        lowering=Lowering(**plan),
+        solver=Solver(dt=dt),
+    )
+    if valid:
+        return base
+    model = eqx.tree_at(lambda m: m.wire.payload.mass, base.model, np.asarray(payload_mass))
+    return base.replace(model=model)
 
 
 # --- Bad inputs ---------------------------------------------------------------------------
 
+# The sea's numbers (Hs, Tp, its direction and seed) are the scenario's, checked where it is
+# built (the command's checks below refuse them with exit 2).
 BAD = [
     (dict(depth=-5.0), "depth"),
     (dict(depth=0.0), "depth"),
@@ -48,12 +71,6 @@ BAD = [
     (dict(payload_mass=0.0), "payload_mass"),
     (dict(payload_mass=-1e3), "payload_mass"),
     (dict(payload_mass=math.nan), "payload_mass"),
-    (dict(hs=-1.0), "hs"),
-    (dict(hs=math.nan), "hs"),
-    (dict(tp=0.0), "tp"),
-    (dict(tp=math.nan), "tp"),
-    (dict(heading=math.inf), "heading"),
-    (dict(seed=-1), "seed"),
     (dict(dt=0.0), "dt"),
     (dict(dt=5.0), "dt"),
 ]
@@ -72,7 +89,7 @@ def no_solve(monkeypatch):
 @pytest.mark.parametrize("kwargs, name", BAD)
 def test_a_bad_input_is_a_value_error_naming_it_and_its_range(kwargs, name, no_solve):
     with pytest.raises(ValueError) as err:
-        lowering.run_lowering(**kwargs, progress=False)
+        lowering.run_lowering(scenario(**kwargs), progress=False)
     message = str(err.value)
     assert message.startswith(name), message
     assert "must be" in message, message
@@ -85,25 +102,25 @@ def test_a_depth_beyond_the_drum_names_the_wire_it_needs(no_solve):
     # The tip is above the water, so a depth just short of the drum's wire needs more.
     depth = float(DRIVE.capacity) - 1.0
     with pytest.raises(ValueError, match=rf"^depth {depth:g} m needs .* capacity") as err:
-        lowering.run_lowering(depth=depth, progress=False)
+        lowering.run_lowering(scenario(depth=depth), progress=False)
     needed = float(str(err.value).split(" needs ")[1].split(" m ")[0])
     assert needed > float(DRIVE.capacity)
 
 
 def test_a_start_above_the_tip_and_a_payload_the_drive_cannot_hold_are_refused(no_solve):
     with pytest.raises(ValueError, match=r"^start_height must be at most"):
-        lowering.run_lowering(start_height=200.0, progress=False)
+        lowering.run_lowering(scenario(start_height=200.0), progress=False)
     # Heavier in air than the drive's torque limit holds on the drum.
     mass = 1.2 * float(DRIVE.max_torque / DRIVE.drum_radius) / GRAVITY
     with pytest.raises(ValueError, match=r"^payload_mass .* more than the drive holds"):
-        lowering.run_lowering(payload_mass=mass, progress=False)
+        lowering.run_lowering(scenario(payload_mass=mass), progress=False)
 
 
 def test_a_foreign_winch_or_gains_object_is_refused(no_solve):
     with pytest.raises(ValueError, match=r"^winch must be a WinchParams"):
-        lowering.run_lowering(winch={"capacity": 300.0}, progress=False)
+        lowering.run_lowering(scenario(winch={"capacity": 300.0}), progress=False)
     with pytest.raises(ValueError, match=r"^gains must be a WinchGains"):
-        lowering.run_lowering(gains=1.0, progress=False)
+        lowering.run_lowering(scenario(gains=1.0), progress=False)
 
 
 CLI_BAD = [
@@ -124,8 +141,13 @@ CLI_BAD = [
 def test_the_command_passes_its_options_on(monkeypatch, tmp_path):
     seen = {}
 
-    def record(**kwargs):
-        seen.update(kwargs)
+    def record(scenario, progress):
+        plan, sea = scenario.lowering, scenario.sea
+        seen.update(
+            depth=plan.depth, speed=plan.speed, ahc=plan.ahc, hs=sea.hs, tp=sea.tp,
+            heading=sea.waves_from_deg, payload_mass=float(scenario.model.wire.payload.mass),
+            seed=sea.seed, hold=plan.hold, start_height=plan.start_height, progress=progress,
+        )  # fmt: skip
         raise ValueError("recorded")  # stops the command before it writes anything
 
     monkeypatch.setattr(lowering, "run_lowering", record)
@@ -177,7 +199,7 @@ KEYS = {
 
 @pytest.fixture(scope="module")
 def lowered(tmp_path_factory):
-    result = lowering.run_lowering(**SHORT)
+    result = lowering.run_lowering(scenario(**SHORT), progress=False)
     out = tmp_path_factory.mktemp("lowering") / "out"
     paths = lowering.write_lowering(result, out)
     return result, out, paths
@@ -235,7 +257,7 @@ def test_the_tensions_match_the_statics_and_stay_clear_of_slack(lowered):
 
 def test_heave_compensation_holds_the_payload_still_and_without_it_it_follows_the_tip(lowered):
     on = lowered[0].summary
-    off = lowering.run_lowering(**SHORT, ahc=False).summary
+    off = lowering.run_lowering(scenario(**SHORT, ahc=False), progress=False).summary
     assert not off["ahc"] and on["ahc"]
     # The same sea moves the tip alike; only the compensated payload stays still.
     assert off["tip_heave_std_m"] == pytest.approx(on["tip_heave_std_m"], rel=0.2)

@@ -72,11 +72,10 @@ def counted(monkeypatch):
     [
         system.closed_loop_vector_field,
         system.closed_loop_explicit_field,
+        system.closed_loop_stiff_field,
     ],
 )
-# `closed_loop_stiff_field` is the reference form of the IMEX split (the whole field minus
-# the explicit part: two walks by design); the solver's own stiff part walks its ports in
-# `vesselsim.solver.port_coupling`.
+# The solver's own stiff part walks its ports in `vesselsim.solver.port_coupling`.
 def test_each_evaluation_walks_the_chain_once(counted, field):
     loop, state = _loaded_loop()
     frames, step = counted

@@ -1,12 +1,15 @@
 """The structured IMEX solver (`vesselsim.solver.WireIMEX`) against independent references.
 
 - The split: its implicit part plus the model's explicit part is the whole right-hand side
-  (`closed_loop_vector_field`), with and without a wire.
+  (`closed_loop_vector_field`), with and without a wire and with a winch; the model's
+  stiff field and the solver's are one definition (`system.stiff_terms`).
 - The stage Jacobian: the block-tridiagonal factor inverts the dense Jacobian of the stage
   residual that `jax.jacfwd` computes from the residual itself.
 - The solve: the case study's default tolerances agree with the same solve at tight ones,
   and (slow) with diffrax's own KenCarp4 on the dense split.
 """
+
+import dataclasses
 
 import diffrax
 import equinox as eqx
@@ -17,14 +20,23 @@ import numpy as np
 import pytest
 
 from vesselsim import solver as imex
+from vesselsim.control.winch import PayoutPlan, WinchGains
 from vesselsim.reference import case_study_loop
 from vesselsim.simulate import solve_closed_loop
 from vesselsim.system import (
+    STIFF_BLOCKS,
+    ClosedLoop,
+    ClosedLoopState,
+    WinchLoop,
     closed_loop_explicit_field,
+    closed_loop_stiff_field,
     closed_loop_vector_field,
     dp_command,
     joint_damping,
+    stage_loop,
+    with_winch_at_rest,
 )
+from vesselsim.winch import WinchParams
 from vesselsim.wire import elastic_loads
 
 
@@ -46,22 +58,76 @@ def _setup(wire):
 @pytest.mark.parametrize("wire", [True, False], ids=["loaded", "no wire"])
 def test_split_sums_to_the_whole_field(wire):
     *_, state, loop = _setup(wire)
-    damping = joint_damping(loop.crane, loop.plant.multibody.n_joints)
     coupling = imex.port_coupling(loop, state.q)
     thrust = dp_command(loop, 7.0, state).thrust
     parts = jax.tree_util.tree_map(
         jnp.add,
         closed_loop_explicit_field(7.0, state, loop),
-        imex._stiff_field(loop, state, coupling, damping, thrust),
+        imex.stiff_field(loop, state, coupling, thrust),
     )
     whole = closed_loop_vector_field(7.0, state, loop)
     a = jax.flatten_util.ravel_pytree(parts)[0]
     b = jax.flatten_util.ravel_pytree(whole)[0]
     np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9 * float(jnp.max(jnp.abs(b))))
     # The implicit part is not empty: the drives' damping and the thrusters are in it.
-    stiff = imex._stiff_field(loop, state, coupling, damping, thrust)
+    stiff = imex.stiff_field(loop, state, coupling, thrust)
     assert float(jnp.max(jnp.abs(stiff.p[6:]))) > 0.0
     assert float(jnp.max(jnp.abs(stiff.duct_speed))) > 0.0
+
+
+def _winch_setup():
+    """The loaded loop with a winch paying out, at a random state (as `_setup`)."""
+    model, env, ctrl, crane, state, loop = _setup(True)
+    winch = WinchLoop(WinchParams(), WinchGains(), PayoutPlan(60.0, 0.5))
+    state = with_winch_at_rest(model, state, winch)
+    rng = np.random.default_rng(5)
+    state = eqx.tree_at(
+        lambda s: (s.winch.drum_speed, s.winch.torque),
+        state,
+        (jnp.asarray(0.3 + 0.1 * rng.standard_normal()), state.winch.torque * 1.05),
+    )
+    return state, ClosedLoop(model, env, ctrl, crane, None, winch)
+
+
+@pytest.mark.parametrize("case", ["loaded", "no wire", "winch"])
+def test_the_split_is_one_definition_of_the_stiff_terms(case):
+    """On a random state: the explicit field plus the model's stiff field (the stiff terms
+    through the port step's Jᵀ) is the whole field; the solver's stiff field (the same
+    terms through its port maps Γ, Σ) is the model's; the stiff rates sit in the stiff
+    blocks alone; and the explicit field has no stiff rates left."""
+    if case == "winch":
+        state, loop = _winch_setup()
+    else:
+        *_, state, loop = _setup(case == "loaded")
+    ravel = lambda tree: jax.flatten_util.ravel_pytree(tree)[0]  # noqa: E731
+
+    @jax.jit
+    def fields(s):
+        coupling = imex.port_coupling(loop, s.q)
+        thrust = dp_command(loop, 7.0, s).thrust
+        return (
+            closed_loop_explicit_field(7.0, s, loop),
+            closed_loop_stiff_field(7.0, s, loop),
+            imex.stiff_field(stage_loop(loop, s), s, coupling, thrust),
+            closed_loop_vector_field(7.0, s, loop),
+        )
+
+    explicit, stiff, solver_stiff, whole = fields(state)
+    a, b = ravel(jax.tree_util.tree_map(jnp.add, explicit, stiff)), ravel(whole)
+    # Rounding of the largest rates (the wire's accelerations, 10⁴ m/s² and more, cancel).
+    np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9 * float(jnp.max(jnp.abs(b))))
+    c = ravel(solver_stiff)
+    np.testing.assert_allclose(c, ravel(stiff), rtol=1e-10, atol=1e-9 * float(jnp.max(jnp.abs(c))))
+    for name in ClosedLoopState.__dataclass_fields__:
+        block = getattr(stiff, name)
+        if name not in STIFF_BLOCKS and block is not None:
+            assert float(jnp.max(jnp.abs(ravel(block)))) == 0.0, name
+    for name in ("shaft_speed", "duct_speed", "thrust_integral"):
+        assert float(jnp.max(jnp.abs(getattr(explicit, name)))) == 0.0
+        assert float(jnp.max(jnp.abs(getattr(stiff, name)))) > 0.0
+    if case != "no wire":
+        # The explicit wire moves no node position (ẋ = v is the stiff part's).
+        assert float(jnp.max(jnp.abs(explicit.wire.pos))) == 0.0
 
 
 def test_stage_matrix_inverts_the_dense_jacobian():
@@ -77,14 +143,14 @@ def test_stage_matrix_inverts_the_dense_jacobian():
         u, vel = w[:6], w[6:].reshape(-1, 3)
         pos = pos_z + hg * vel
         acc, force, _ = elastic_loads(params, pos, vel, c.tip_position, u[0:3], rho)
-        phi = imex._port_forces(u, force, damping, True)
+        phi = jnp.concatenate([force, -damping * u[3:]])  # the port forces [F, τ_d]
         return jnp.concatenate(
             [u - u_z - hg * (c.mobility @ phi), (vel - vel_z - hg * acc).ravel()]
         )
 
     w = jnp.concatenate([u_z, vel_z.ravel()])
     dense = np.asarray(jax.jacfwd(residual)(w))
-    blocks = imex._stage_matrix(loop, c, pos_z + hg * vel_z, vel_z, u_z, damping, hg)
+    blocks = imex.stage_matrix(loop, c, pos_z + hg * vel_z, vel_z, u_z, damping, hg)
     n = dense.shape[0]
 
     @jax.jit
@@ -116,10 +182,15 @@ def test_default_tolerance_agrees_with_a_tight_solve():
     """The case study's loaded case over its first 20 s at its default tolerance (3e-4)
     against the same at 1e-8. The tolerances are array arguments of one compiled solve,
     which tests/test_case_study.py and the notebooks run too (the persistent cache)."""
+    from vesselsim.reference import reference_scenario
+    from vesselsim.scenario import Solver
     from vesselsim.studies.case_study import run_case_study
 
+    def scenario(tol):
+        return dataclasses.replace(reference_scenario(), solver=Solver(rtol=tol, atol=tol))
+
     runs = {
-        tol: run_case_study(cases=("loaded",), duration=20.0, rtol=tol, atol=tol, progress=False)
+        tol: run_case_study(scenario(tol), cases=("loaded",), duration=20.0, progress=False)
         for tol in (3e-4, 1e-8)
     }
     assert runs[3e-4].info["solver"].startswith("KenCarp5 IMEX")  # the default, WireIMEX

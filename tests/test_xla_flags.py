@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from vesselsim._xla_flags import SAFE_CPU_FLAGS, add_safe_cpu_flags
+from vesselsim.xla_flags import SAFE_CPU_FLAGS, add_safe_cpu_flags
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -30,7 +30,7 @@ import time
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from vesselsim._xla_flags import add_safe_cpu_flags
+from vesselsim.xla_flags import add_safe_cpu_flags
 
 CONNECT_TIMEOUT_S = 3.0  # s: the wait for a --scheduler before giving up
 # Set before the worker process starts: OpenMP and the BLAS libraries read them at load.
@@ -48,7 +48,7 @@ def available_cpus() -> list[int]:
     return list(range(os.cpu_count() or 1))
 
 
-def _proc_stat() -> str | None:
+def proc_stat() -> str | None:
     """Linux's per-CPU time counters, or None where there are none."""
     if not os.path.exists("/proc/stat"):
         return None
@@ -56,7 +56,7 @@ def _proc_stat() -> str | None:
         return f.read()
 
 
-def idlest_cpus(cpus: list[int], count: int, sample_s: float = 0.1, read=_proc_stat) -> list[int]:
+def idlest_cpus(cpus: list[int], count: int, sample_s: float = 0.1, read=proc_stat) -> list[int]:
     """The `count` CPUs of `cpus` that were idlest over the next `sample_s` seconds
     (`read()`: /proc/stat's text; without it, the first `count`), idlest first, ties in
     `cpus`' order: a study started beside another, or beside a test run, takes the CPUs

@@ -59,7 +59,8 @@ def member_terms(run, ts, t_max) -> dict[str, jax.Array]:
     }
 
 
-def _weighted(terms, weights: CostWeights):
+def weighted(terms, weights: CostWeights):
+    """The cost of one member: `member_terms`' terms weighted by `weights` and summed."""
     return (
         weights.position * terms["position"]
         + weights.heading * terms["heading"]
@@ -108,7 +109,7 @@ def _member_cost(design, member, ts, base, weights, rtol, atol, dt, max_steps, a
         )
     terms = member_terms(run, ts, ctrl.allocation.t_max)
     ok = (run.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(run.state.q))
-    return _weighted(terms, weights), terms, ok
+    return weighted(terms, weights), terms, ok
 
 
 def steps_per_save(span: tuple[float, float], n_saves: int, dt: float) -> int:

@@ -30,6 +30,11 @@ compiling a block once per experiment length. The blocks are the same to roundin
 whichever computes them, and the same bit for bit on any number of workers (one program,
 one thread each).
 
+The vessel, its crane and load, and the current are a scenario's (`vesselsim.scenario.Scenario`:
+the model without its wire, the load its quasi-static point mass; the paper's:
+`vesselsim.reference.reference_scenario()`), and the "truth" of a simulated test is that
+scenario's own values (`truth_parameters`).
+
 Positive parameters are fitted as logarithms. Standard errors come from the Gauss–Newton
 covariance s² (JᵀJ)⁻¹ at the optimum, s² = RSS / (n − p), mapped to physical units by the
 delta method.
@@ -42,7 +47,6 @@ from __future__ import annotations
 import argparse
 import functools
 import io
-import os
 import pathlib
 import sys
 from collections.abc import Callable, Sequence
@@ -56,8 +60,10 @@ import numpy as np
 import optimistix as optx
 from jax.flatten_util import ravel_pytree
 
+from vesselsim import options
 from vesselsim.hydro import Environment
-from vesselsim.reference import reference_model, reference_wire
+from vesselsim.reference import reference_scenario
+from vesselsim.scenario import Scenario
 from vesselsim.simulate import solve_multibody
 from vesselsim.system import (
     VesselModel,
@@ -66,18 +72,25 @@ from vesselsim.system import (
     solve_static_equilibrium,
 )
 from vesselsim.user_input import (
-    ArgumentParser,
     input_file,
     number,
     output_file,
-    partial_output,
     run_command,
     write_file_atomically,
+    written_atomically,
 )
 from vesselsim.user_input import seed as check_seed
-from vesselsim.wire import PayloadParams, WireParams, with_static_tip_load
+from vesselsim.wire import PayloadParams, with_static_tip_load
 
-from .scenarios import quasi_static_load_model, reference_pose, with_tip_mass
+from .scenarios import (
+    cached_by_digest,
+    digest,
+    loaded_model,
+    quasi_static_load_model,
+    reference_pose,
+    unloaded_model,
+    with_tip_mass,
+)
 
 COLUMNS = (
     "t_s",
@@ -228,11 +241,8 @@ def save_measurements(data: Measurements, path) -> pathlib.Path:
                 for i, name in enumerate(COLUMNS)
             }
         )
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # Through a temporary file and one rename, as `write_file_atomically`.
-        with partial_output(path.with_name(f".{path.name}.partial")) as tmp:
+        with written_atomically(path) as tmp:
             ds.to_netcdf(tmp)
-            os.replace(tmp, path)
         return path
     text = io.StringIO()
     np.savetxt(text, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.10g")
@@ -242,26 +252,29 @@ def save_measurements(data: Measurements, path) -> pathlib.Path:
 # --- The model with the parameters ------------------------------------------------------
 
 
-def truth_parameters() -> dict[str, jnp.ndarray]:
-    """The reference values (MODEL.md §12) of every identifiable parameter."""
-    model = reference_model(wire=False)
-    loaded = quasi_static_load_model()
+def truth_parameters(scenario: Scenario) -> dict[str, jnp.ndarray]:
+    """The values in `scenario` of every identifiable parameter: its vessel's damping and
+    added mass, its wire-and-payload's quasi-static load, its current (speed [m/s] and
+    the direction it flows towards [deg, in [0, 360)])."""
+    model = unloaded_model(scenario)
+    loaded = quasi_static_load_model(scenario)
     tip_mass = loaded.multibody.links[-1].body.mass - model.multibody.links[-1].body.mass
+    north, east = (float(c) for c in scenario.current[:2])
     return {
         "damping": model.hydro.linear_damping[DOF],
         "added_mass": model.hydro.added_mass[DOF],
         "payload": jnp.reshape(tip_mass, (1,)),
-        "current": jnp.array([0.2, 180.0]),  # 0.2 m/s flowing south
+        "current": jnp.array([np.hypot(north, east), np.degrees(np.arctan2(east, north)) % 360]),
     }
 
 
-def identified_payload(params: dict, wire: WireParams | None = None) -> PayloadParams:
+def identified_payload(scenario: Scenario, params: dict) -> PayloadParams:
     """The `PayloadParams` whose wire-and-payload load on the tip equals the fitted
-    quasi-static load `params["payload"]` [kg], on `wire` (default: the reference wire and
-    payload): the inverse of `tuning.scenarios.quasi_static_load_model`. The payload's
-    volume is kept; its dry mass absorbs the change. The result runs in
+    quasi-static load `params["payload"]` [kg], on the scenario's wire and payload: the
+    inverse of `tuning.scenarios.quasi_static_load_model`. The payload's volume is kept;
+    its dry mass absorbs the change. The result runs in
     `vesselsim.run_case_study(payload=...)` and `vesselsim case-study --payload-mass`."""
-    model = reference_model(wire=reference_wire() if wire is None else wire)
+    model = loaded_model(scenario)
     hydro = model.hydro
     tip = model.tip_position(reference_pose(model))
     load = jnp.asarray(params["payload"]).reshape(())
@@ -275,7 +288,8 @@ def _current_vector(current):
 
 def build(params: dict, base: VesselModel) -> tuple[VesselModel, Environment]:
     """The model and (calm-sea) environment of a full parameter dict (see
-    truth_parameters), on `base` (the unloaded `reference_model`). Traceable."""
+    truth_parameters), on `base` (a scenario's model without its wire,
+    `tuning.scenarios.unloaded_model`). Traceable."""
     hydro = eqx.tree_at(
         lambda h: (h.linear_damping, h.added_mass),
         base.hydro,
@@ -307,7 +321,7 @@ def _simulate(params, base, ts, inputs, solver, rtol, dt):
     fixed step or None (adaptive at `rtol`)."""
     model, env = build(params, base)
     mb = model.multibody
-    guess = jnp.zeros(mb.n).at[6:].set(jnp.deg2rad(jnp.array([90.0, 30.0, 30.0])))
+    guess = jnp.zeros(mb.n).at[6:].set(model.crane_pose)
     q0 = solve_static_equilibrium(model, guess)
     hold = default_joint_hold(model, q0[6:])
     force_of_t = diffrax.LinearInterpolation(ts, inputs)
@@ -339,14 +353,15 @@ def _simulate(params, base, ts, inputs, solver, rtol, dt):
 
 
 def simulate_experiment(
-    duration=300.0, sample=1.0, noise=True, seed=0, params=None
+    scenario: Scenario, duration=300.0, sample=1.0, noise=True, seed=0, params=None
 ) -> Measurements:
-    """The thruster test simulated at `params` (default: the truth), sampled every
-    `sample` s, with Gaussian measurement noise NOISE_SIGMA if `noise` (DATA_SOLVER)."""
-    params = truth_parameters() if params is None else params
+    """The thruster test of `scenario`'s vessel simulated at `params` (default: the
+    scenario's own, `truth_parameters`), sampled every `sample` s, with Gaussian
+    measurement noise NOISE_SIGMA if `noise` (DATA_SOLVER)."""
+    params = truth_parameters(scenario) if params is None else params
     ts = jnp.arange(0.0, duration + sample / 2, sample)
     inputs = excitation(ts)
-    base = reference_model(wire=False)
+    base = unloaded_model(scenario)
     simulate = jax.jit(lambda p: _simulate(p, base, ts, inputs, DATA_SOLVER, DATA_RTOL, None))
     outputs = np.asarray(simulate(params))
     if noise:
@@ -369,10 +384,10 @@ NAMES = {
 FrozenParameters = tuple[tuple[str, tuple[float, ...]], ...]
 
 
-def fixed_parameters(groups, params=None) -> FrozenParameters:
+def fixed_parameters(scenario: Scenario, groups, params=None) -> FrozenParameters:
     """The parameters the fit of `groups` holds fixed: every group not in `groups`, in
-    GROUPS order, at `params` (a dict like truth_parameters; default: the reference)."""
-    params = truth_parameters() if params is None else params
+    GROUPS order, at `params` (a dict like truth_parameters; default: the scenario's)."""
+    params = truth_parameters(scenario) if params is None else params
     return tuple(
         (g, tuple(float(v) for v in np.atleast_1d(np.asarray(params[g], dtype=float))))
         for g in GROUPS
@@ -420,24 +435,27 @@ def parameter_vector(params, groups) -> np.ndarray:
     return np.asarray(ravel_pytree(_to_theta(params, groups))[0])
 
 
-@functools.cache
-def _base_model() -> VesselModel:
-    """The unloaded reference model that `build` sets the parameters on (one a process)."""
+@cached_by_digest(maxsize=16)
+def fit_model(scenario: Scenario) -> VesselModel:
+    """The model `build` sets the parameters on: the scenario's without its wire (one a
+    process for each scenario)."""
     # Concrete even when first asked for inside a trace: the cache must not keep tracers.
     with jax.ensure_compile_time_eval():
-        return reference_model(wire=False)
+        return unloaded_model(scenario)
 
 
-def experiment_residuals(x, groups, fixed: FrozenParameters, data: Measurements, dt=FIT_DT):
-    """The residuals r (4 T,) of one experiment at the parameter vector x (p,)
-    (`parameter_vector`): the simulated minus the measured outputs over NOISE_SIGMA,
-    dimensionless, raveled sample by sample (north, east, heading, roll at t[0], then at
-    t[1], ...). The model is FIT_SOLVER at the fixed step `dt` [s], with `fixed` (as
-    `fixed_parameters` gives it) for the groups not fitted. Traceable in x and in the
-    arrays of `data`."""
+def experiment_residuals(
+    scenario: Scenario, x, groups, fixed: FrozenParameters, data: Measurements, dt=FIT_DT
+):
+    """The residuals r (4 T,) of one experiment of `scenario`'s vessel at the parameter
+    vector x (p,) (`parameter_vector`): the simulated minus the measured outputs over
+    NOISE_SIGMA, dimensionless, raveled sample by sample (north, east, heading, roll at
+    t[0], then at t[1], ...). The model is FIT_SOLVER at the fixed step `dt` [s], with
+    `fixed` (as `fixed_parameters` gives it) for the groups not fitted. Traceable in x and
+    in the arrays of `data`."""
     params = _from_theta(_unravel(tuple(groups))(x), _thaw(fixed))
     ts, inputs, y = (jnp.asarray(a) for a in (data.t, data.inputs, data.outputs))
-    sim = _simulate(params, _base_model(), ts, inputs, FIT_SOLVER, 1e-6, dt)
+    sim = _simulate(params, fit_model(scenario), ts, inputs, FIT_SOLVER, 1e-6, dt)
     return ((sim - y) / jnp.asarray(NOISE_SIGMA)[None, :]).ravel()
 
 
@@ -456,35 +474,49 @@ def _value_and_jacfwd(residuals):
     return both
 
 
+#: The scenarios of this process's block programs, by their digest (`block_program`).
+_SCENARIOS: dict[str, Scenario] = {}
+
+
 @functools.lru_cache(maxsize=16)
-def _block_program(groups: tuple[str, ...], fixed: FrozenParameters, dt: float):
-    """The compiled (x, t, outputs, inputs) -> (r, J) of one experiment. The data are its
-    arguments, not constants, so a process traces and compiles it once per experiment
-    length T (jit's cache), not once per experiment."""
+def block_program(key: str, groups: tuple[str, ...], fixed: FrozenParameters, dt: float):
+    """The compiled (x, t, outputs, inputs) -> (r, J) of one experiment of the scenario
+    of digest `key`. The data are its arguments, not constants, so a process traces and
+    compiles it once per experiment length T (jit's cache), not once per experiment."""
+    scenario = _SCENARIOS[key]
 
     def residuals(x, t, outputs, inputs):
-        return experiment_residuals(x, groups, fixed, Measurements(t, outputs, inputs), dt)
+        data = Measurements(t, outputs, inputs)
+        return experiment_residuals(scenario, x, groups, fixed, data, dt)
 
     return jax.jit(_value_and_jacfwd(residuals))
 
 
 def experiment_block(
-    x, groups, fixed: FrozenParameters, data: Measurements, dt=FIT_DT
+    scenario: Scenario, x, groups, fixed: FrozenParameters, data: Measurements, dt=FIT_DT
 ) -> tuple[np.ndarray, np.ndarray]:
     """One experiment's block of the fit at the parameter vector x (p,): its residuals
     r (4 T,) (`experiment_residuals`) and their Jacobian J = ∂r/∂x (4 T, p), float64 numpy
     arrays, from one forward-mode solve in this process.
 
-    The task a Dask worker runs (`distributed_blocks`), so every argument pickles: x a
-    numpy array, groups a tuple of names, fixed as `fixed_parameters` gives it, data a
-    `Measurements` of numpy arrays, dt a float [s]."""
-    program = _block_program(tuple(groups), fixed, float(dt))
+    The task a Dask worker runs (`distributed_blocks`), so every argument pickles: the
+    scenario, x a numpy array, groups a tuple of names, fixed as `fixed_parameters` gives
+    it, data a `Measurements` of numpy arrays, dt a float [s]."""
+    key = digest(scenario)
+    _SCENARIOS.setdefault(key, scenario)
+    program = block_program(key, tuple(groups), fixed, float(dt))
     r, jac = program(jnp.asarray(x, dtype=float), data.t, data.outputs, data.inputs)
     return np.asarray(r, dtype=np.float64), np.asarray(jac, dtype=np.float64)
 
 
 def distributed_blocks(
-    client, x, groups, fixed: FrozenParameters, experiments: Sequence[Measurements], dt=FIT_DT
+    client,
+    scenario: Scenario,
+    x,
+    groups,
+    fixed: FrozenParameters,
+    experiments: Sequence[Measurements],
+    dt=FIT_DT,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The stacked residuals r (n,) and Jacobian J (n, p) of `experiments` at x (p,),
     n = Σ 4 T_i: each experiment's block (`experiment_block`) a task on the workers of the
@@ -492,7 +524,9 @@ def distributed_blocks(
     computed each."""
     x = np.asarray(x, dtype=np.float64)
     futures = [
-        client.submit(experiment_block, x, tuple(groups), fixed, data, float(dt), pure=False)
+        client.submit(
+            experiment_block, scenario, x, tuple(groups), fixed, data, float(dt), pure=False
+        )
         for data in experiments
     ]
     return _stack(client.gather(futures))
@@ -504,10 +538,16 @@ def _stack(blocks) -> tuple[np.ndarray, np.ndarray]:
 
 
 def residuals_and_jacobian(
-    groups, fixed: FrozenParameters, experiments: Sequence[Measurements], dt=FIT_DT, client=None
+    scenario: Scenario,
+    groups,
+    fixed: FrozenParameters,
+    experiments: Sequence[Measurements],
+    dt=FIT_DT,
+    client=None,
 ) -> Callable:
-    """x (p,) -> (r (n,), J (n, p)): the stacked residuals of `experiments` and their
-    Jacobian, traceable, with J as the derivative of r (its JVP is J @ dx).
+    """x (p,) -> (r (n,), J (n, p)): the stacked residuals of `experiments` of
+    `scenario`'s vessel and their Jacobian, traceable, with J as the derivative of r (its
+    JVP is J @ dx).
 
     client None: every experiment's residuals in one traced function, compiled into the
     caller's program. A Dask client: the blocks on its workers (`distributed_blocks`),
@@ -518,7 +558,7 @@ def residuals_and_jacobian(
 
         def residuals(x):
             return jnp.concatenate(
-                [experiment_residuals(x, groups, fixed, data, dt) for data in experiments]
+                [experiment_residuals(scenario, x, groups, fixed, data, dt) for data in experiments]
             )
 
         return _with_jacobian(residuals)
@@ -530,7 +570,7 @@ def residuals_and_jacobian(
     )
 
     def on_workers(x):
-        return distributed_blocks(client, x, groups, fixed, experiments, dt)
+        return distributed_blocks(client, scenario, x, groups, fixed, experiments, dt)
 
     def both(x):
         # Sequential under vmap: one distributed evaluation per point.
@@ -577,6 +617,7 @@ def _experiments(data) -> tuple[Measurements, ...]:
 
 
 def identify(
+    scenario: Scenario,
     data: Measurements | Sequence[Measurements],
     groups=GROUPS,
     initial=None,
@@ -585,14 +626,15 @@ def identify(
     progress=True,
     client=None,
 ) -> Fit:
-    """Levenberg–Marquardt fit of the parameter `groups` to one experiment (`data` a
+    """Levenberg–Marquardt fit of the parameter `groups` of `scenario`'s vessel (its model
+    without the wire, its load as the quasi-static point mass) to one experiment (`data` a
     `Measurements`) or several (a sequence of them, each with its own time grid, inputs
     and length, the same vessel, load and current): the residuals are the experiments'
     blocks stacked in the given order, their Jacobian the blocks' Jacobians stacked.
 
-    initial: starting values (full dict like truth_parameters; default: the reference
+    initial: starting values (full dict like truth_parameters; default: the scenario's
     values scaled by 0.7 for the positive parameters and a current of 0.1 m/s towards
-    150°, i.e. a poor first guess). Parameters not in `groups` stay at the reference.
+    150°, i.e. a poor first guess). Parameters not in `groups` stay at the scenario's.
     dt: the fit's fixed solver step [s].
     progress: print the cost of each Levenberg–Marquardt step.
     client: a Dask `distributed.Client`: each experiment's block is computed on its
@@ -603,15 +645,15 @@ def identify(
     bad = [g for g in groups if g not in GROUPS]
     if not groups or bad:
         raise ValueError(f"groups must be a non-empty subset of {list(GROUPS)}, got {list(groups)}")
-    truth = truth_parameters()
+    truth = truth_parameters(scenario)
     if initial is None:
         initial = {
             g: (v * 0.7 if g != "current" else jnp.array([0.1, 150.0])) for g, v in truth.items()
         }
-    fixed = fixed_parameters(groups, truth)
+    fixed = fixed_parameters(scenario, groups, truth)
     x0 = jnp.asarray(parameter_vector(initial, groups))
     unravel = _unravel(groups)
-    evaluate = residuals_and_jacobian(groups, fixed, experiments, dt, client)
+    evaluate = residuals_and_jacobian(scenario, groups, fixed, experiments, dt, client)
 
     def fn(x, _):
         r, jac = evaluate(x)
@@ -719,39 +761,11 @@ def format_fit(fit: Fit, truth: dict | None = None, groups=GROUPS) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .cluster import add_cluster_arguments  # Dask only for the command line's cluster
+    """The parser of `vesselsim identify` (`tuning.commands`), as `python -m
+    tuning.identify`."""
+    from .commands import IDENTIFY_COMMAND
 
-    parser = ArgumentParser(
-        prog="python -m tuning.identify",
-        description="Least-squares identification of damping, added mass, payload mass and "
-        "current from one or more thruster tests (simulated, or your CSV / NetCDF files), "
-        "in this process or on a Dask cluster.",
-    )
-    parser.add_argument(
-        "--data",
-        nargs="+",
-        default=None,
-        metavar="FILE",
-        help=f"measurement files (CSV or .nc), one experiment each, with columns "
-        f"{', '.join(COLUMNS)}; default: simulate one test",
-    )
-    parser.add_argument("--groups", nargs="+", default=list(GROUPS), choices=list(GROUPS))
-    parser.add_argument(
-        "--duration",
-        type=float,
-        default=300.0,
-        help=f"simulated test [s], in [{DURATION_RANGE[0]:g}, {DURATION_RANGE[1]:g}]",
-    )
-    parser.add_argument("--no-noise", action="store_true", help="simulate without noise")
-    parser.add_argument("--seed", type=int, default=0, help="noise seed, in [0, 2^32 - 1]")
-    parser.add_argument(
-        "--save-data",
-        default=None,
-        metavar="FILE",
-        help="write the simulated test here (.csv, or .nc for NetCDF)",
-    )
-    add_cluster_arguments(parser)
-    return parser
+    return IDENTIFY_COMMAND.parser("python -m tuning.identify")
 
 
 def _load_data_files(paths) -> list[Measurements]:
@@ -772,11 +786,11 @@ def _experiments_text(count: int) -> str:
     return f"{count} experiment's block" if count == 1 else f"{count} experiments' blocks"
 
 
-def _fit(experiments, groups, workers, scheduler) -> Fit:
+def _fit(scenario, experiments, groups, workers, scheduler) -> Fit:
     """`identify` in this process, or with --workers / --scheduler on a Dask cluster."""
     if workers is None and scheduler is None:
         print(f"identify: {_experiments_text(len(experiments))} in this process")
-        return identify(experiments, groups)
+        return identify(scenario, experiments, groups)
     from vesselsim.cli import enable_compilation_cache
 
     from . import cluster
@@ -787,21 +801,23 @@ def _fit(experiments, groups, workers, scheduler) -> Fit:
         where = f"{count} Dask worker{'s' if count != 1 else ''}"
         where += f" of the scheduler at {scheduler}" if scheduler else " of a local cluster"
         print(f"identify: {_experiments_text(len(experiments))} on {where}")
-        return identify(experiments, groups, client=client)
+        return identify(scenario, experiments, groups, client=client)
 
 
 def main(argv=None) -> int:
-    """The command line; every argument is checked before a model is built or a cluster
-    started (ValueError naming the option)."""
-    from .cluster import cluster_arguments
+    """`python -m tuning.identify`: `run` of the parsed command line."""
+    return run(build_parser().parse_args(argv))
 
-    args = build_parser().parse_args(argv)
+
+def run(args) -> int:
+    """`vesselsim identify`: every option is checked before a model is built or a cluster
+    started (ValueError naming the option)."""
     duration = number(
         "--duration", args.duration, low=DURATION_RANGE[0], high=DURATION_RANGE[1], unit="s"
     )
     noise_seed = check_seed("--seed", args.seed)
     groups = list(dict.fromkeys(args.groups))
-    workers, scheduler = cluster_arguments(args)
+    workers, scheduler = options.cluster(args)
     save = None
     if args.save_data is not None:
         if args.data is not None:
@@ -809,6 +825,7 @@ def main(argv=None) -> int:
         save = output_file("--save-data", args.save_data)
         if save.suffix.lower() not in (".csv", ".nc"):
             raise ValueError(f"--save-data {str(save)!r} must end in .csv or .nc")
+    scenario = reference_scenario()
     if args.data is not None:
         experiments = _load_data_files(args.data)
         truth = None
@@ -817,9 +834,9 @@ def main(argv=None) -> int:
             f"identify: simulating a {duration:g} s thruster test "
             f"({'no noise' if args.no_noise else 'with measurement noise'})"
         )
-        data = simulate_experiment(duration, noise=not args.no_noise, seed=noise_seed)
+        data = simulate_experiment(scenario, duration, noise=not args.no_noise, seed=noise_seed)
         experiments = [data]
-        truth = truth_parameters()
+        truth = truth_parameters(scenario)
         if save is not None:
             print(f"  wrote {save_measurements(data, save)}")
     samples = sum(one.t.shape[0] for one in experiments)
@@ -827,10 +844,10 @@ def main(argv=None) -> int:
         f"identify: fitting {', '.join(groups)} to {samples} samples of "
         f"{len(experiments)} experiment{'s' if len(experiments) > 1 else ''}"
     )
-    fit = _fit(experiments, groups, workers, scheduler)
+    fit = _fit(scenario, experiments, groups, workers, scheduler)
     print(format_fit(fit, truth, groups))
     if "payload" in groups:
-        payload = identified_payload({"payload": fit.value("payload_mass")})
+        payload = identified_payload(scenario, {"payload": fit.value("payload_mass")})
         print(
             f"  payload for the case study: dry mass {float(payload.mass):.6g} kg "
             f"(vesselsim case-study --payload-mass {float(payload.mass):.6g})"

@@ -2,10 +2,14 @@
 compiled program on whatever process runs it (a Dask worker, or this one).
 
 A member is one sea state (seed, Hs, Tp, wave direction relative to the bow) and wind
-(mean speed at 10 m, direction relative to the bow) of the loaded case.
-`solve_members(config, members)` builds the case once per process and
-`StudyConfig` (`_prepared`, cached), solves the chunk as one `vmap` of one IMEX solve (a
-chunk of one on CPU: an adaptive solve in a vmap takes the smallest step of any member),
+(mean speed at 10 m, direction relative to the bow) of the study's scenario
+(`StudyConfig.scenario`, a `vesselsim.scenario.Scenario`: the vessel, its wire and payload, the
+current, the solver's settings and, for a lowering, the plan): each member's sea is
+`scenario.with_sea(...)` and its environment `.environment()`, while the DP is designed
+once, for the scenario's own sea (`Scenario.dp_controller`, holding its start).
+`solve_members(config, members)` builds the case once per process and `StudyConfig`
+(`prepared`, cached by the scenario's digest), solves the chunk as one `vmap` of one IMEX
+solve (a chunk of one on CPU: an adaptive solve in a vmap takes the smallest step of any member),
 and returns one record per member: its window statistics (`STATS`), step count, whether
 it solved and why not, and the seconds it took and spent compiling. Every member of every
 chunk of a study has the same shapes, so a process compiles the solve once and reuses it
@@ -18,9 +22,9 @@ error raised while building or solving it.
 
 from __future__ import annotations
 
-import functools
+import dataclasses
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import diffrax
 import equinox as eqx
@@ -32,18 +36,13 @@ from vesselsim.constants import GRAVITY
 from vesselsim.control.crane import default_crane_controller
 from vesselsim.control.wind_feedforward import measured_wind
 from vesselsim.programs import stored_program
-from vesselsim.reference import (
-    PAYLOAD_MASS,
-    WETTED,
-    default_dp_controller,
-    reference_environment,
-    reference_model,
-    reference_payload,
-    reference_wire,
-)
+from vesselsim.scenario import Scenario, WindSpec
 from vesselsim.simulate import canonical, default_solver, solve_closed_loop
+from vesselsim.studies.common import station_keeping_dp, wetted_surface
 from vesselsim.system import initial_closed_loop_state
 from vesselsim.wire import tip_loads
+
+from .scenarios import cached_by_digest, digest, loaded_model
 
 STATS = {
     "max_roll_deg": "max |roll| [deg]",
@@ -61,7 +60,7 @@ STATS = {
 #: then held there by the winch, with or without heave compensation).
 SCENARIOS = ("lift", "lowering")
 SLACK_FRACTION = 0.1  # DNV-RP-H103's slack-sling line, of the weight in air
-START_HEIGHT = 5.0  # m: a lowering's payload starts this far above the calm surface
+START_HEIGHT = 5.0  # m: a lowering's payload starts this far above the calm surface (default)
 GRID_COLUMNS = ("seed", "hs", "tp", "relative_deg", "wind_speed", "wind_relative_deg")
 #: A member's time series at the save times (`StudyConfig.series`), with their meaning.
 SERIES = {
@@ -85,103 +84,127 @@ OUTCOME_COLUMNS = ("steps", "ok", "reason")
 @dataclass(frozen=True)
 class StudyConfig:
     """What every member of a study shares, all that its result depends on besides its
-    sea state: horizon, settle (statistics after it), dt (save step) [s], the solver's
-    rtol, the payload's dry mass [kg], the wetted surface (`vesselsim.reference.WETTED`)
-    and chunk, the members per compiled solve (a vmapped chunk steps in lockstep, so its
-    members' results depend on it); series: each record also holds the member's time
-    series (SERIES)."""
+    sea state and wind: the scenario (`vesselsim.scenario.Scenario`: the model with its wire and
+    payload, thrusters, current, the DP's start, the solver's rtol, atol and save step
+    `solver.dt`, and with `lowering` a lowering instead of the lift; its sea's gamma and
+    component count are every member's, its wind's gusts and feed-forward every windy
+    member's), horizon and settle (statistics after it) [s], and chunk, the members per
+    compiled solve (a vmapped chunk steps in lockstep, so its members' results depend on
+    it); series: each record also holds the member's time series (SERIES); wind: the
+    members carry a wind (else their wind_speed is 0 and ignored)."""
 
+    scenario: Scenario
     horizon: float = 300.0
     settle: float = 100.0
-    dt: float = 0.5
-    rtol: float = 1e-4
-    payload_mass: float = PAYLOAD_MASS
-    wetted: str = "bottom"
     chunk: int = 1
     series: bool = False
-    scenario: str = "lift"
-    depth: float = 30.0  # lowering: the payload's set depth [m]
-    speed: float = 0.5  # lowering: the payout speed [m/s]
-    ahc: bool = True  # lowering: heave compensation on
-    wind: bool = False  # the members carry a wind (else their wind_speed is 0 and ignored)
-    wind_feedforward: bool = True  # with a wind: the DP feeds it forward
+    wind: bool = False
 
     def __post_init__(self):
-        if self.scenario not in SCENARIOS:
-            raise ValueError(f"scenario must be one of {list(SCENARIOS)}, got {self.scenario!r}")
+        if not isinstance(self.scenario, Scenario):
+            raise ValueError(f"scenario must be a Scenario, got {type(self.scenario).__name__}")
+        if self.scenario.model.wire is None:
+            raise ValueError("the scenario's model has no wire (model.wire is None): no lift")
         if not self.horizon > self.settle >= 0:
             raise ValueError(
                 f"need horizon > settle >= 0 s, got horizon {self.horizon}, settle {self.settle}"
             )
-        if not 0 < self.dt <= self.horizon:
-            raise ValueError(f"dt must be in (0, horizon] s, got {self.dt}")
+        dt = self.scenario.solver.dt
+        if not 0 < dt <= self.horizon:
+            raise ValueError(f"the scenario's solver.dt must be in (0, horizon] s, got {dt}")
         if not (isinstance(self.chunk, int) and self.chunk >= 1):
             raise ValueError(f"chunk must be an integer >= 1, got {self.chunk!r}")
-        if self.wetted not in WETTED:
-            raise ValueError(f"wetted must be one of {list(WETTED)}, got {self.wetted!r}")
+
+    @property
+    def kind(self) -> str:
+        """What a member is (one of SCENARIOS): "lowering" if the scenario has a lowering."""
+        return "lift" if self.scenario.lowering is None else "lowering"
+
+    @property
+    def dt(self) -> float:
+        """The save step [s] (the scenario's `solver.dt`)."""
+        return float(self.scenario.solver.dt)
+
+    def study_scenario(self) -> Scenario:
+        """The scenario every member starts from: its wind the members' kind (the
+        scenario's `WindSpec`, or the default one, if the members carry a wind; else none),
+        so that the DP is designed with or without its wind feed-forward."""
+        if not self.wind:
+            return self.scenario.replace(wind=None)
+        return self.scenario.replace(wind=self.scenario.wind or WindSpec(0.0))
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The study's settings as JSON values: horizon, settle, chunk, series, wind and
+        the scenario's description (`describe_scenario`)."""
+        return {
+            "scenario": describe_scenario(self.scenario),
+            **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)[1:]},
+        }
 
 
-def setup(payload_mass: float = PAYLOAD_MASS, wetted: str = "bottom", wind_feedforward=False):
-    """The loaded case of the case study with a payload of dry mass `payload_mass` [kg]
-    (the reference 100 t by default) and the waves on the `wetted` surface: (model, DP
-    controller, crane controller, initial state); `wind_feedforward`: the DP's."""
-    payload = reference_payload(payload_mass)
-    model = reference_model(wire=reference_wire(payload=payload), wetted=wetted)
-    ctrl = default_dp_controller(wind_feedforward=wind_feedforward)
-    q0 = initial_closed_loop_state(
-        reference_model(wire=reference_wire(attached=0.0, payload=payload), wetted=wetted), ctrl
-    ).q
+def describe_scenario(scenario: Scenario) -> dict:
+    """What a study's record says of its scenario (JSON values): its digest (of all it
+    holds, `tuning.scenarios.digest`), kind, layout, wetted surface, payload mass [kg],
+    sea, wind, solver and lowering plan (its numbers)."""
+    lowering = scenario.lowering
+    plan = None
+    if lowering is not None:
+        names = ("depth", "speed", "hold", "start_height", "ahc")
+        plan = {k: getattr(lowering, k) for k in names}
+    wire = scenario.model.wire
+    return {
+        "digest": digest(scenario),
+        "kind": "lift" if lowering is None else "lowering",
+        "thrusters": list(scenario.layout.thrusters),
+        "joints": list(scenario.layout.joints),
+        "wetted": wetted_surface(scenario.model),
+        "payload_mass_kg": None if wire is None else float(wire.payload.mass),
+        "sea": dataclasses.asdict(scenario.sea),
+        "wind": None if scenario.wind is None else dataclasses.asdict(scenario.wind),
+        "solver": dataclasses.asdict(scenario.solver),
+        "lowering": plan,
+    }
+
+
+def setup(scenario: Scenario):
+    """The loaded lift of `scenario`: (model, DP controller, crane controller, initial
+    state). The model is the scenario's with its wire loaded, the DP holds the scenario's
+    start (`vesselsim.studies.common.station_keeping_dp`), the crane drives are tuned on
+    the unloaded vessel's static pose (as the case study's)."""
+    model = loaded_model(scenario)
+    ctrl = station_keeping_dp(scenario)
+    q0 = initial_closed_loop_state(scenario.case(False), ctrl).q
     crane = default_crane_controller(model.multibody, q0[6:])
     state0 = initial_closed_loop_state(model, ctrl, None, crane)
     return model, ctrl, crane, state0
 
 
-def lowering_setup(payload_mass, depth, speed, ahc, wetted="bottom", wind_feedforward=False):
-    """The lowering of `vesselsim.studies.lowering` (the payload `START_HEIGHT` above the
-    surface, down to `depth` [m] at `speed` [m/s]): (model, DP, crane, initial state,
-    winch loop, static top tension at depth [N], slack-sling line [N])."""
-    import equinox as eqx
-
-    from vesselsim.control.winch import PayoutPlan, WinchGains
+def lowering_setup(scenario: Scenario):
+    """The lowering of `scenario` (`scenario.lowering`, set up by
+    `vesselsim.studies.lowering.lowering_case`: from `start_height` above the surface down
+    to `depth` [m] at `speed` [m/s]): (model, DP, crane, initial state, winch loop, static
+    top tension at depth [N], slack-sling line [N])."""
     from vesselsim.studies import lowering
-    from vesselsim.system import WinchLoop, with_winch_at_rest
-    from vesselsim.winch import WinchParams
 
-    ctrl = default_dp_controller(wind_feedforward=wind_feedforward)
-    start, target = lowering.lowering_lengths(depth, START_HEIGHT, payload_mass, ctrl)
-    payload = reference_payload(payload_mass)
-    model = reference_model(
-        wire=reference_wire(payload=payload, length=start.length, wave_kinematics=True),
-        wetted=wetted,
+    case = lowering.lowering_case(scenario)
+    return (
+        case.model,
+        case.dp,
+        case.crane,
+        case.state,
+        case.loop,
+        case.target.tension,
+        case.slack_limit_n,
     )
-    q0 = initial_closed_loop_state(
-        reference_model(wire=reference_wire(attached=0.0, payload=payload), wetted=wetted), ctrl
-    ).q
-    crane = default_crane_controller(model.multibody, q0[6:])
-    gains = WinchGains()
-    if not ahc:
-        gains = eqx.tree_at(lambda g: g.compensation, gains, jnp.zeros(()))
-    winch = WinchLoop(WinchParams(), gains, PayoutPlan(target.length, speed))
-    state0 = with_winch_at_rest(model, initial_closed_loop_state(model, ctrl, None, crane), winch)
-    slack = SLACK_FRACTION * lowering.air_weight(payload_mass, target.length)
-    return model, ctrl, crane, state0, winch, target.tension, slack
 
 
-@functools.lru_cache(maxsize=4)
-def _prepared(
-    horizon, dt, rtol, payload_mass, wetted, scenario="lift", lowering=None, feedforward=False
-):
-    """The case, solver and save times of a study, built once per process; lowering:
-    (depth, speed, ahc) of a lowering scenario; feedforward: the DP's wind feed-forward."""
-    if scenario == "lowering":
-        model, ctrl, crane, state0, winch, static, slack = lowering_setup(
-            payload_mass, *lowering, wetted, feedforward
-        )
+def _prepare(key):
+    """`prepared` of (scenario, horizon) `key`."""
+    scenario, horizon = key
+    if scenario.lowering is not None:
+        model, ctrl, crane, state0, winch, static, slack = lowering_setup(scenario)
     else:
-        model, ctrl, crane, state0 = setup(payload_mass, wetted, feedforward)
+        model, ctrl, crane, state0 = setup(scenario)
         winch = None
         wire = model.wire
         static = float(
@@ -190,27 +213,41 @@ def _prepared(
         slack = SLACK_FRACTION * float(
             GRAVITY * (wire.payload.mass + wire.density * wire.area * wire.length)
         )
+    dt = scenario.solver.dt
     args = canonical((model, ctrl, state0, crane, winch))
     ts = jnp.arange(0.0, horizon + dt / 2, dt)
     lines = jnp.asarray([static, slack])
-    return args, float(ctrl.start[2]), default_solver(model, rtol), ts, lines
+    return args, float(ctrl.start[2]), default_solver(model, scenario.solver.rtol), ts, lines
 
 
-def environments(columns, heading_rad: float, wind: bool = False):
-    """The stacked `Environment`s of members given as grid columns (B,) each; with `wind`,
-    each member's NPD wind (gusts from its seed), else none."""
+_prepared = cached_by_digest(maxsize=4)(_prepare)
+
+
+def prepared(config: StudyConfig):
+    """The case, DP heading [rad], solver, save times and (static top tension, slack-sling
+    line) [N] of a study, built once per process for each scenario and horizon."""
+    return _prepared((config.study_scenario(), float(config.horizon)))
+
+
+def environments(config: StudyConfig, columns, heading_rad: float):
+    """The stacked `Environment`s of members given as grid columns (B,) each: the study's
+    scenario with each member's sea (`Scenario.with_sea`: seed, Hs, Tp, waves from the
+    heading plus relative_deg) and, if the members carry a wind (`config.wind`), its wind
+    (its speed, from the heading plus wind_relative_deg, gusts from its seed)."""
     heading = float(np.rad2deg(heading_rad))
-    envs = [
-        reference_environment(
-            int(s), h, t, heading + r, ws if wind else None, heading + wr if wind else None
-        )
-        for s, h, t, r, ws, wr in zip(*(columns[c] for c in GRID_COLUMNS), strict=True)
-    ]
+    base = config.study_scenario()
+    envs = []
+    for s, h, t, r, ws, wr in zip(*(columns[c] for c in GRID_COLUMNS), strict=True):
+        member = base.with_sea(seed=int(s), hs=h, tp=t, waves_from_deg=heading + r)
+        if config.wind:
+            wind = dataclasses.replace(base.wind, speed=ws, from_deg=heading + wr)
+            member = member.replace(wind=wind)
+        envs.append(member.environment())
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *envs)
 
 
 def _chunk_stats(
-    model, envs, ctrl, state0, crane, ts, settle, solver, rtol, max_steps, winch, lines
+    model, envs, ctrl, state0, crane, ts, settle, solver, rtol, atol, max_steps, winch, lines
 ):
     """Window statistics (STATS), steps, diffrax result code and finiteness of each member
     of the chunk `envs`, all (B,), and its time series at `ts` (SERIES, each (B, T)); each
@@ -233,7 +270,7 @@ def _chunk_stats(
             crane,
             solver=solver,
             rtol=rtol,
-            atol=rtol,
+            atol=atol,
             max_steps=max_steps,
             winch=winch,
         )
@@ -340,16 +377,7 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
     n = len(members)
     columns = {c: np.array([m[c] for m in members]) for c in GRID_COLUMNS}
     try:
-        args, heading, solver, ts, lines = _prepared(
-            config.horizon,
-            config.dt,
-            config.rtol,
-            config.payload_mass,
-            config.wetted,
-            config.scenario,
-            (config.depth, config.speed, config.ahc) if config.scenario == "lowering" else None,
-            config.wind and config.wind_feedforward,
-        )
+        args, heading, solver, ts, lines = prepared(config)
         if n < config.chunk:  # pad to the compiled size
             columns = {
                 c: np.concatenate([v, np.repeat(v[-1:], config.chunk - n)])
@@ -359,14 +387,15 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
         stats, steps, result, finite, series = jax.device_get(
             chunk_stats(
                 model,
-                environments(columns, heading, config.wind),
+                environments(config, columns, heading),
                 ctrl,
                 state0,
                 crane,
                 ts,
                 config.settle,
                 solver,
-                config.rtol,
+                float(config.scenario.solver.rtol),
+                float(config.scenario.solver.atol),
                 max(STEPS_MIN, int(STEPS_PER_SIMULATED_S * config.horizon)),
                 winch,
                 lines,

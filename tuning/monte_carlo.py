@@ -1,8 +1,9 @@
 """Monte Carlo of a lift in many sea states on a Dask cluster, and its operability table.
 
-Every member is the loaded reference vessel (full model: vessel, waves, DP, crane drives,
-the lumped wire and the submerged payload) keeping station at the case study's start pose
-in one sea state. Sea states are the grid seeds × Hs × Tp × wave direction relative to
+Every member is the loaded vessel of a scenario (`vesselsim.scenario.Scenario`, the paper's by
+default: `vesselsim.reference.reference_scenario()`; full model: vessel, waves, DP, crane
+drives, the lumped wire and the submerged payload) keeping station at the scenario's start
+pose in one sea state. Sea states are the grid seeds × Hs × Tp × wave direction relative to
 the heading. Statistics are taken after a `settle` time, while the start transient dies
 out:
 
@@ -52,11 +53,14 @@ from dataclasses import dataclass
 import jax
 import numpy as np
 
+from vesselsim import options
 from vesselsim.cli import enable_compilation_cache
-from vesselsim.reference import PAYLOAD_MASS, WETTED
+from vesselsim.reference import reference_scenario
+from vesselsim.scenario import Lowering, Scenario, Solver, WindSpec
+from vesselsim.studies.common import wetted_surface
 from vesselsim.user_input import (
-    ArgumentParser,
     check_replaceable,
+    compass,
     integer,
     number,
     replaced_folder,
@@ -64,34 +68,23 @@ from vesselsim.user_input import (
     written_files,
 )
 
+from . import commands
 from .cluster import (
-    add_cluster_arguments,
-    cluster_arguments,
     cluster_client,
     worker_count,
 )
 from .members import (
     GRID_COLUMNS,
     OUTCOME_COLUMNS,
-    SCENARIOS,
     START_HEIGHT,
     STATS,
     StudyConfig,
     solve_members,
 )
-from .scenarios import (
-    HORIZON_MAX,
-    PAYLOAD_MASS_MAX,
-    add_payload_argument,
-    seeds_argument,
-)
 from .study_store import MEMBERS_FOLDER, STUDY_FILE, MemberStore
 
 # The options' ranges: generous for real use, they refuse what no lift or run could be.
-HS_RANGE = (0.0, 20.0)  # m: significant wave height
-TP_RANGE = (2.0, 30.0)  # s: peak period
-RELATIVE_MAX = 360.0  # deg: wave direction relative to the bow, either sense
-WIND_SPEED_MAX = 70.0  # m/s: beyond the strongest gusts of a tropical storm
+# (The sea's, wind's, load's and horizon's are the command line's: `vesselsim.options`.)
 CHUNK_MAX = 4096  # members per task (one vmapped solve)
 MEMBERS_MAX = 100_000  # sea states (seeds x Hs x Tp x directions) in one run
 ROLL_LIMIT_MAX = 90.0  # deg
@@ -202,38 +195,24 @@ def _severity(grid, i) -> float:
 
 
 def run_monte_carlo(
+    scenario: Scenario,
     grid,
     horizon: float = 300.0,
     settle: float = 100.0,
-    dt: float = DT,
     chunk: int = 64,
-    rtol: float = RTOL,
     progress: bool = True,
-    payload_mass: float = PAYLOAD_MASS,
-    wetted: str = "bottom",
-    wind_feedforward: bool = True,
 ):
-    """Simulate every member of `grid` (from `sea_grid`) in this process, in vmap chunks of
-    `chunk` (at most the grid's size), with a payload of `payload_mass` [kg] on the wire
-    and the waves on the `wetted` surface ("bottom", the paper's, or "hull", the whole
-    wetted box). A grid with any wind speed above 0 gives every member its wind, which
-    the DP feeds forward unless `wind_feedforward` is False. `run_study` runs the same
-    members on a cluster.
+    """Simulate every member of `grid` (from `sea_grid`) of `scenario` in this process, in
+    vmap chunks of `chunk` (at most the grid's size): the scenario's model with its wire
+    and payload, its sea with each member's seed, Hs, Tp and direction, its solver's
+    tolerances and save step (`StudyConfig`). A grid with any wind speed above 0 gives
+    every member its wind (the scenario's `WindSpec` for its gusts and feed-forward, else
+    the defaults: gusts, fed forward). `run_study` runs the same members on a cluster.
 
     Returns (stats, info) as `run_study`'s.
     """
     chunk = min(chunk, len(grid["seed"]))
-    config = StudyConfig(
-        horizon,
-        settle,
-        dt,
-        rtol,
-        float(payload_mass),
-        wetted,
-        chunk,
-        wind=has_wind(grid),
-        wind_feedforward=wind_feedforward,
-    )
+    config = StudyConfig(scenario, horizon, settle, chunk, wind=has_wind(grid))
     bar = _progress(len(grid["seed"]), progress)
     records = []
     start = time.perf_counter()
@@ -427,11 +406,11 @@ def _tables(
         "horizon_s": config.horizon,
         "settle_s": config.settle,
         "save_step_s": config.dt,
-        "rtol": config.rtol,
-        "payload_mass_kg": config.payload_mass,
-        "wetted": config.wetted,
+        "rtol": float(config.scenario.solver.rtol),
+        "payload_mass_kg": float(config.scenario.model.wire.payload.mass),
+        "wetted": wetted_surface(config.scenario.model),
         "wind": config.wind,
-        "wind_feedforward": config.wind and config.wind_feedforward,
+        "wind_feedforward": bool(config.wind and config.study_scenario().wind.feedforward),
         "steps_max": int(np.max(stats["steps"])) if len(ordered) else 0,
         "jax": jax.__version__,
         "backend": ",".join(sorted({r["backend"] for r in computed if r["backend"]})) or "-",
@@ -750,146 +729,9 @@ def members_dataset(stats, info):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = ArgumentParser(
-        prog="python -m tuning.monte_carlo",
-        description="Monte Carlo of the loaded lift over sea states on a Dask cluster (a "
-        "local one by default), with the operability table and heat-map.",
-    )
-    parser.add_argument(
-        "--seeds", type=int, nargs="+", default=[0, 1, 2, 3], help="sea-state seeds, distinct"
-    )
-    parser.add_argument(
-        "--hs",
-        type=float,
-        nargs="+",
-        default=[1.0, 2.0],
-        help=f"significant wave heights [m], in [{HS_RANGE[0]:g}, {HS_RANGE[1]:g}]",
-    )
-    parser.add_argument(
-        "--tp",
-        type=float,
-        nargs="+",
-        default=[6.0, 8.0, 10.0, 12.0],
-        help=f"peak periods [s], in [{TP_RANGE[0]:g}, {TP_RANGE[1]:g}]",
-    )
-    parser.add_argument(
-        "--relative",
-        type=float,
-        nargs="+",
-        default=[0.0, 90.0],
-        help=f"wave direction relative to the bow [deg], in [-{RELATIVE_MAX:g}, {RELATIVE_MAX:g}]",
-    )
-    parser.add_argument(
-        "--wind-speed",
-        type=float,
-        nargs="+",
-        default=[0.0],
-        help=f"NPD mean wind speeds at 10 m [m/s], in [0, {WIND_SPEED_MAX:g}] (default 0: no "
-        "wind); several make a DP capability study (capability.csv, capability.png)",
-    )
-    parser.add_argument(
-        "--wind-relative",
-        type=float,
-        nargs="+",
-        default=None,
-        help="directions the wind comes from relative to the bow [deg], wrapped into [0, "
-        "360) (default: the waves' direction of each member)",
-    )
-    parser.add_argument(
-        "--wind-feedforward",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="the DP feeds the measured wind forward (default on)",
-    )
-    parser.add_argument(
-        "--horizon",
-        type=float,
-        default=300.0,
-        help=f"simulated time [s], in (0, {HORIZON_MAX:g}]",
-    )
-    parser.add_argument(
-        "--settle",
-        type=float,
-        default=100.0,
-        help="start transient left out of the statistics [s], >= 0 and < --horizon",
-    )
-    parser.add_argument(
-        "--chunk",
-        type=int,
-        default=CHUNK,
-        help=f"members per task, solved as one vmap in lockstep (the seeds of one sea state "
-        f"together), in [1, {CHUNK_MAX}] (default {CHUNK}, the fastest measured on CPU)",
-    )
-    add_cluster_arguments(parser)
-    add_payload_argument(parser)
-    parser.add_argument(
-        "--wetted",
-        choices=WETTED,
-        default="bottom",
-        help="where the wave pressure acts: bottom (the paper's, default) or hull (the "
-        "whole wetted box)",
-    )
-    parser.add_argument(
-        "--scenario",
-        choices=SCENARIOS,
-        default="lift",
-        help="each member: the loaded lift (default: the case study's, a fixed wire) or a "
-        "lowering (the payload from 5 m above the surface through the splash zone to "
-        "--depth at --speed, then held there by the winch)",
-    )
-    parser.add_argument(
-        "--depth", type=float, default=30.0, help="lowering: set depth [m], > 0 (default 30)"
-    )
-    parser.add_argument(
-        "--speed",
-        type=float,
-        default=0.5,
-        help="lowering: payout speed [m/s], in (0, the drive's rated line speed] (default 0.5)",
-    )
-    parser.add_argument(
-        "--ahc",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="lowering: active heave compensation on (default) or off",
-    )
-    parser.add_argument(
-        "--max-roll", type=float, default=3.0, help=f"limit [deg], in (0, {ROLL_LIMIT_MAX:g}]"
-    )
-    parser.add_argument(
-        "--max-tension",
-        type=float,
-        default=1000.0,
-        help=f"limit [kN], in (0, {TENSION_LIMIT_MAX:g}]",
-    )
-    parser.add_argument(
-        "--max-footprint",
-        type=float,
-        default=2.0,
-        help=f"limit [m], in (0, {FOOTPRINT_LIMIT_MAX:g}]",
-    )
-    parser.add_argument(
-        "--out",
-        default="results/monte-carlo",
-        help="output folder: new, empty, or one an earlier run wrote (its files are replaced); "
-        "each member is written to its members/ folder as it finishes",
-    )
-    parser.add_argument(
-        "--series",
-        action="store_true",
-        help="also keep each member's time series (position, attitude, top tension) in "
-        "members/NNNNNN.nc of --out",
-    )
-    parser.add_argument(
-        "--resume",
-        action="store_true",
-        help="go on with the interrupted study in --out: compute only the members it lacks "
-        "(the grid and settings must be the same)",
-    )
-    return parser
-
-
-def _values(name: str, values, low: float, high: float, unit: str) -> list[float]:
-    return [number(name, v, low=low, high=high, unit=unit) for v in values]
+    """The parser of `vesselsim monte-carlo` (`tuning.commands`), as `python -m
+    tuning.monte_carlo`."""
+    return commands.MONTE_CARLO_COMMAND.parser("python -m tuning.monte_carlo")
 
 
 def _lowering_arguments(args, horizon: float) -> tuple[float, float]:
@@ -910,18 +752,21 @@ def _lowering_arguments(args, horizon: float) -> tuple[float, float]:
 
 
 def main(argv=None) -> int:
-    """The command line; every argument is checked before a model is built (ValueError
-    naming the option)."""
-    args = build_parser().parse_args(argv)
-    seeds = seeds_argument("--seeds", args.seeds)
-    hs = _values("--hs", args.hs, *HS_RANGE, "m")
-    tp = _values("--tp", args.tp, *TP_RANGE, "s")
-    relative = _values("--relative", args.relative, -RELATIVE_MAX, RELATIVE_MAX, "deg")
-    wind_speed = _values("--wind-speed", args.wind_speed, 0.0, WIND_SPEED_MAX, "m/s")
+    """`python -m tuning.monte_carlo`: `run` of the parsed command line."""
+    return run(build_parser().parse_args(argv))
+
+
+def run(args) -> int:
+    """`vesselsim monte-carlo`: every option is checked before a model is built
+    (ValueError naming the option)."""
+    seeds = commands.seeds("--seeds", args.seeds)
+    hs, tp, _ = options.seas(args)
+    relative = options.check_each("--relative", args.relative)
+    wind_speed = options.wind_speeds(args)
     wind_relative = None
     if args.wind_relative is not None:
         wind_relative = [
-            number("--wind-relative", v, unit="deg") % 360.0 for v in args.wind_relative
+            compass(v) for v in options.check_each("--wind-relative", args.wind_relative)
         ]
     members = len(seeds) * len(hs) * len(tp) * len(relative) * len(wind_speed)
     members *= 1 if wind_relative is None else len(wind_relative)
@@ -930,13 +775,12 @@ def main(argv=None) -> int:
             f"--seeds x --hs x --tp x --relative x --wind-speed x --wind-relative is {members} "
             f"members; at most {MEMBERS_MAX} are allowed"
         )
-    horizon = number("--horizon", args.horizon, low=0.0, low_open=True, high=HORIZON_MAX, unit="s")
+    options.check_sea_validity([(h, t) for h in hs for t in tp], args.force)
+    horizon = options.horizon(args)
     settle = number("--settle", args.settle, low=0.0, high=horizon, high_open=True, unit="s")
     chunk = integer("--chunk", args.chunk, low=1, high=CHUNK_MAX)
-    payload_mass = number(
-        "--payload-mass", args.payload_mass, low=0.0, high=PAYLOAD_MASS_MAX, unit="kg"
-    )
-    workers, scheduler = cluster_arguments(args)
+    payload_mass, _ = options.load(args)
+    workers, scheduler = options.cluster(args)
     limits = Limits(
         number(
             "--max-roll", args.max_roll, low=0.0, low_open=True, high=ROLL_LIMIT_MAX, unit="deg"
@@ -961,22 +805,18 @@ def main(argv=None) -> int:
     depth, speed = _lowering_arguments(args, horizon)
     out = check_replaceable("--out", args.out)
     grid = sea_grid(seeds, hs, tp, relative, wind_speed, wind_relative)
-    config = StudyConfig(
-        horizon,
-        settle,
-        DT,
-        RTOL,
-        payload_mass,
-        args.wetted,
-        chunk,
-        series=args.series,
-        scenario=args.scenario,
-        depth=depth,
-        speed=speed,
-        ahc=bool(args.ahc),
-        wind=has_wind(grid),
-        wind_feedforward=bool(args.wind_feedforward),
+    lowering = None
+    if args.scenario == "lowering":
+        lowering = Lowering(depth, speed, start_height=START_HEIGHT, ahc=bool(args.ahc))
+    scenario = reference_scenario(
+        payload_mass=payload_mass,
+        wetted=args.wetted,
+        manoeuvre=False,
+        solver=Solver(RTOL, RTOL, DT),
+        lowering=lowering,
+        wind=WindSpec(0.0, feedforward=bool(args.wind_feedforward)),
     )
+    config = StudyConfig(scenario, horizon, settle, chunk, args.series, wind=has_wind(grid))
     store = MemberStore(out)
     if args.resume:
         store.check_resumable("--resume", grid, config)

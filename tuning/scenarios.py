@@ -11,6 +11,11 @@ the stiff wire's IMEX one. Tuned gains are checked on the full wire model afterw
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import hashlib
+import pickle
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -18,18 +23,7 @@ import numpy as np
 
 from vesselsim.control.observer import measurement_noise
 from vesselsim.hydro import Environment
-from vesselsim.reference import (
-    PAYLOAD_MASS,
-    SEA_HS,
-    SEA_TP,
-    case_study_initial,
-    case_study_schedule,
-    default_dp_controller,
-    reference_environment,
-    reference_model,
-    reference_payload,
-    reference_wire,
-)
+from vesselsim.scenario import Scenario
 from vesselsim.simulate import canonical
 from vesselsim.system import (
     ClosedLoopState,
@@ -39,9 +33,7 @@ from vesselsim.system import (
     default_joint_hold,
     initial_closed_loop_state,
 )
-from vesselsim.user_input import integer, number
-from vesselsim.user_input import seed as seed_value
-from vesselsim.wire import PayloadParams, WireParams, static_tip_load
+from vesselsim.wire import static_tip_load
 
 CASES = ("unloaded", "loaded")
 MODES = {"unloaded": ("unloaded",), "robust": ("unloaded", "loaded")}
@@ -49,22 +41,76 @@ MODES = {"unloaded": ("unloaded",), "robust": ("unloaded", "loaded")}
 NOISE_SIGMA = (0.5, 0.5, np.deg2rad(0.1))
 
 
-def quasi_static_load_model(wire: WireParams | None = None) -> VesselModel:
-    """The reference model with the load of `wire` (default: the reference wire and 100 t
-    payload) as a point mass at the crane tip: the documented quasi-static reduction of
-    the wire-and-payload model.
+def digest(value) -> str:
+    """A hex digest of everything `value` holds (a `Scenario`, or a spec that carries one):
+    the SHA-256 of its pickle, equal for equal values in any process, so that a process
+    keys what it builds from a scenario by it (a `Scenario` holds arrays and is not
+    hashable itself)."""
+    return hashlib.sha256(pickle.dumps(value, protocol=4)).hexdigest()
+
+
+def cached_by_digest(maxsize: int = 64):
+    """A decorator: `build(value)` computed once per process for each `digest(value)`, the
+    `maxsize` latest kept (`functools.lru_cache` for values that are not hashable)."""
+
+    def decorate(build):
+        cache: dict[str, object] = {}
+
+        @functools.wraps(build)
+        def cached(value):
+            key = digest(value)
+            if key in cache:
+                cache[key] = cache.pop(key)  # the latest use last
+            else:
+                cache[key] = build(value)
+                while len(cache) > maxsize:
+                    cache.pop(next(iter(cache)))
+            return cache[key]
+
+        cached.cache = cache
+        return cached
+
+    return decorate
+
+
+def unloaded_model(scenario: Scenario) -> VesselModel:
+    """The scenario's model without its wire (and payload): the vessel and its crane."""
+    return dataclasses.replace(scenario.model, wire=None)
+
+
+def loaded_model(scenario: Scenario) -> VesselModel:
+    """The scenario's model with its wire loaded (`Scenario.case(True)`); ValueError if
+    the model has no wire."""
+    if scenario.model.wire is None:
+        raise ValueError("the scenario's model has no wire (model.wire is None): no load")
+    return scenario.case(True)
+
+
+def for_gradients(scenario: Scenario) -> Scenario:
+    """`scenario` with every saturation in its smooth form (`Scenario.smooth`) and, if it
+    has a wire, the wire's smooth slack law (`WireParams.smooth`): a cost whose gradient
+    reaches through a wire that may go slack."""
+    model = scenario.model
+    if model.wire is not None and not model.wire.smooth:
+        model = dataclasses.replace(model, wire=dataclasses.replace(model.wire, smooth=True))
+    return scenario.replace(model=model, smooth=True)
+
+
+def quasi_static_load_model(scenario: Scenario) -> VesselModel:
+    """The scenario's model with the load of its wire and payload as a point mass at the
+    crane tip: the documented quasi-static reduction of the wire-and-payload model.
 
     The mass is `static_tip_load`: the static top tension over g, (payload + wire) mass
-    minus buoyancy, at the reference pose. `vesselsim.with_static_tip_load` maps such a
-    mass back onto the payload's `PayloadParams`, so an identified load runs in the case
+    minus buoyancy, at the model's crane pose. `vesselsim.with_static_tip_load` maps such
+    a mass back onto the payload's `PayloadParams`, so an identified load runs in the case
     study with the full wire.
     """
-    loaded = reference_model(wire=reference_wire() if wire is None else wire)
+    loaded = loaded_model(scenario)
     hydro = loaded.hydro
     load = static_tip_load(
         loaded.wire, loaded.tip_position(reference_pose(loaded)), hydro.rho, hydro.g
     )
-    return with_tip_mass(reference_model(wire=False), load)
+    return with_tip_mass(unloaded_model(scenario), load)
 
 
 def reference_pose(model: VesselModel) -> jnp.ndarray:
@@ -129,32 +175,35 @@ def _stack(items):
 
 
 def make_batch(
+    scenario: Scenario,
     cases=("unloaded",),
     seeds=(0,),
     horizon: float = 300.0,
     dt: float = 1.0,
-    hs=SEA_HS,
-    tp=SEA_TP,
-    waves_from_deg=(0.0,),
+    hs=None,
+    tp=None,
+    waves_from_deg=None,
     noise: bool = False,
     base: DPController | None = None,
-    wire: WireParams | None = None,
 ) -> Batch:
-    """Members (case, seed, Hs, Tp, heading) for every combination; the §13 manoeuvre.
+    """Members (case, seed, Hs, Tp, heading) of `scenario` for every combination.
 
-    cases: subset of ("unloaded", "loaded"); seeds: sea-state seeds (wave phases and
-    measurement noise); horizon [s] from the start of the case study (the northward move
-    starts at 100 s); dt: save step [s] of the cost; hs [m], tp [s]: scalars or sequences;
-    waves_from_deg: waves from [deg, compass]. noise: add position and heading sensor
-    noise (NOISE_SIGMA). It is off by default: with it on, the fixed-step cost was measured
-    to jump by up to 1e-3 of its value for a 5e-5 change in a gain (a line scan), so
-    neither finite differences nor the descent see a smooth function; without it the
-    cost is smooth and jax.grad matches central differences to 1e-6. The sea state is
-    still the disturbance, and the observer still filters the wave motion out of the
-    position it is given. base: the controller whose thrusters,
-    reference model and schedule are used (default: `default_dp_controller` with the §13
-    schedule, smooth saturations for gradients). wire: the wire and payload whose
-    quasi-static load the "loaded" members carry (default: the reference wire, 100 t).
+    cases: subset of ("unloaded", "loaded"): the scenario's model without its wire, or
+    with its wire and payload as the quasi-static load (`quasi_static_load_model`);
+    seeds: sea-state seeds (wave phases and measurement noise); horizon [s] from the
+    start of the scenario's DP schedule (the §13 manoeuvre's northward move starts at
+    100 s); dt: save step [s] of the cost; hs [m], tp [s]: scalars or sequences;
+    waves_from_deg: waves from [deg, compass] (each None: the scenario's sea's). Each
+    member's sea is `scenario.with_sea(...)`, its environment `.environment()` (the
+    scenario's current and wind). noise: add position and heading sensor noise
+    (NOISE_SIGMA). It is off by default: with it on, the fixed-step cost was measured to
+    jump by up to 1e-3 of its value for a 5e-5 change in a gain (a line scan), so neither
+    finite differences nor the descent see a smooth function; without it the cost is
+    smooth and jax.grad matches central differences to 1e-6. The sea state is still the
+    disturbance, and the observer still filters the wave motion out of the position it is
+    given. base: the controller whose thrusters, reference model and schedule are used
+    (default: the scenario's DP, `Scenario.dp_controller`, with smooth saturations for
+    gradients, designed for the scenario's own sea).
     """
     cases = tuple(cases)
     bad = [c for c in cases if c not in CASES]
@@ -162,20 +211,25 @@ def make_batch(
         raise ValueError(f"cases must be a non-empty subset of {list(CASES)}, got {list(cases)}")
     if not horizon > 0 or not dt > 0 or dt > horizon:
         raise ValueError(f"horizon and dt must be > 0 s with dt <= horizon, got {horizon}, {dt}")
+    sea = scenario.sea
     seeds = [int(s) for s in np.atleast_1d(seeds)]
-    hs_list = [float(h) for h in np.atleast_1d(hs)]
-    tp_list = [float(t) for t in np.atleast_1d(tp)]
-    headings = [float(h) for h in np.atleast_1d(waves_from_deg)]
+    hs_list = [float(h) for h in np.atleast_1d(sea.hs if hs is None else hs)]
+    tp_list = [float(t) for t in np.atleast_1d(sea.tp if tp is None else tp)]
+    headings = [
+        float(h)
+        for h in np.atleast_1d(sea.waves_from_deg if waves_from_deg is None else waves_from_deg)
+    ]
     for name, values, low in (("hs", hs_list, 0.0), ("tp", tp_list, 1.0)):
         if any(not (v >= low and np.isfinite(v)) for v in values):
             raise ValueError(f"{name} must be finite and >= {low:g}, got {values}")
     if base is None:
-        base = default_dp_controller(
-            schedule=case_study_schedule(), start=case_study_initial(), smooth=True
-        )
+        base = scenario.replace(smooth=True).dp_controller()
     ts = jnp.arange(0.0, horizon + dt / 2, dt)
     noise_ts = jnp.arange(0.0, horizon + 2.0, 1.0)
-    models = {"unloaded": reference_model(wire=False), "loaded": quasi_static_load_model(wire)}
+    models = {}
+    for case in set(cases):
+        loaded = case == "loaded"
+        models[case] = quasi_static_load_model(scenario) if loaded else unloaded_model(scenario)
     start = {c: initial_closed_loop_state(models[c], base) for c in set(cases)}
     holds = {c: default_joint_hold(models[c], start[c].q[6:]) for c in set(cases)}
     members, labels = [], []
@@ -184,7 +238,8 @@ def make_batch(
             for h in hs_list:
                 for t in tp_list:
                     for heading in headings:
-                        env = reference_environment(seed, h, t, heading)
+                        sea_of = dict(seed=seed, hs=h, tp=t, waves_from_deg=heading)
+                        env = scenario.with_sea(**sea_of).environment()
                         key = jax.random.fold_in(jax.random.key(seed), 7)
                         sigma = jnp.asarray(NOISE_SIGMA) * (1.0 if noise else 0.0)
                         members.append(
@@ -201,103 +256,3 @@ def make_batch(
     models_b, envs_b, states_b, holds_b, noises_b = canonical(tuple(stacked))
     span = (float(ts[0]), float(ts[-1]))
     return Batch(models_b, envs_b, states_b, holds_b, noises_b, ts, base, tuple(labels), span)
-
-
-#: Upper bounds of the tuners' and the Monte Carlo's options: generous for real use, they
-#: refuse runs that could never finish (a day of simulated time, a 1000 t load, ...).
-HORIZON_MAX = 86_400.0  # s
-PAYLOAD_MASS_MAX = 1e6  # kg
-ITERATIONS_MAX = 10_000
-LEARNING_RATE_MAX = 1.0  # in θ: the relative change of a gain per step
-SEEDS_MAX = 1_000  # values per seed option
-
-
-def seeds_argument(name: str, values) -> list[int]:
-    """The seeds of option `name`: each in [0, 2³² − 1], distinct, at most SEEDS_MAX."""
-    values = list(values)
-    if len(values) > SEEDS_MAX:
-        raise ValueError(f"{name} takes at most {SEEDS_MAX} seeds, got {len(values)}")
-    seeds = [seed_value(name, v) for v in values]
-    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
-    if repeated:
-        raise ValueError(f"{name} must not repeat a seed, got {repeated} more than once")
-    return seeds
-
-
-def horizon_argument(name: str, value, low: float = 1.0) -> float:
-    """A simulated time [s] in [low, HORIZON_MAX]."""
-    return number(name, value, low=low, high=HORIZON_MAX, unit="s")
-
-
-def step_count_argument(horizon: float, dt: float, most: int, dt_name: str = "--dt") -> None:
-    """ValueError naming --horizon and `dt_name` if the fixed steps over the horizon are
-    more than `most` (the solve's step bound) or the step is longer than the horizon."""
-    if dt > horizon:
-        raise ValueError(f"{dt_name} ({dt:g} s) must not exceed --horizon ({horizon:g} s)")
-    steps = horizon / dt
-    if steps > most:
-        raise ValueError(
-            f"--horizon {horizon:g} s at {dt_name} {dt:g} s is {steps:.0f} fixed steps; at most "
-            f"{most} are allowed (a shorter --horizon or a longer {dt_name})"
-        )
-
-
-def add_tuning_arguments(parser, horizon: float) -> None:
-    """The options every tuner shares: tuning and held-out seeds, the cost horizon [s] and
-    the payload of the loaded case."""
-    parser.add_argument(
-        "--seeds", type=int, nargs="+", default=[0, 1], help="tuning seeds, in [0, 2^32 - 1]"
-    )
-    parser.add_argument(
-        "--heldout-seeds",
-        type=int,
-        nargs="+",
-        default=[100, 101],
-        help="seeds never seen in tuning, for the comparison with the defaults",
-    )
-    parser.add_argument(
-        "--horizon",
-        type=float,
-        default=horizon,
-        help=f"cost horizon [s], in [1, {HORIZON_MAX:g}] (default {horizon:g})",
-    )
-    add_payload_argument(parser)
-
-
-def tuning_arguments(args, tuning: bool = True) -> tuple[list[int], list[int], float]:
-    """(seeds, held-out seeds, horizon) of `add_tuning_arguments`, checked: ValueError
-    naming the option. tuning: the run tunes on --seeds, so the held-out seeds must differ
-    from them (False: it only evaluates on the held-out seeds)."""
-    seeds = seeds_argument("--seeds", args.seeds)
-    heldout = seeds_argument("--heldout-seeds", args.heldout_seeds)
-    shared = sorted(set(seeds) & set(heldout))
-    if shared and tuning:
-        raise ValueError(f"--heldout-seeds must not repeat a tuning seed, got {shared} in both")
-    return seeds, heldout, horizon_argument("--horizon", args.horizon)
-
-
-def iterations_arguments(args) -> tuple[int, float]:
-    """(--iterations, --learning-rate), checked."""
-    iterations = integer("--iterations", args.iterations, low=1, high=ITERATIONS_MAX)
-    rate = number(
-        "--learning-rate", args.learning_rate, low=0.0, low_open=True, high=LEARNING_RATE_MAX
-    )
-    return iterations, rate
-
-
-def add_payload_argument(parser) -> None:
-    """--payload-mass KG: the steel payload of the loaded case (`payload_argument`)."""
-    parser.add_argument(
-        "--payload-mass",
-        type=float,
-        default=PAYLOAD_MASS,
-        metavar="KG",
-        help="dry mass of the steel payload of the loaded case [kg], in "
-        f"[0, {PAYLOAD_MASS_MAX:g}] (default 100000)",
-    )
-
-
-def payload_argument(args) -> PayloadParams:
-    """The `PayloadParams` of --payload-mass; ValueError naming the option if out of range."""
-    mass = number("--payload-mass", args.payload_mass, low=0.0, high=PAYLOAD_MASS_MAX, unit="kg")
-    return reference_payload(mass)

@@ -22,11 +22,13 @@ import pathlib
 import sys
 import time
 
-from vesselsim.user_input import ArgumentParser, integer, number, run_command
+from vesselsim.user_input import integer, number, run_command
 
-JOBS_MAX = 10_000
-MEMORY_GB_RANGE = (1.0, 1024.0)  # per worker: a compile of the loaded solve peaks ~2 GB
-WALLTIME = "04:00:00"
+from .commands import SLURM_COMMAND
+from .commands import SLURM_JOBS_MAX as JOBS_MAX
+from .commands import SLURM_MEMORY_GB_RANGE as MEMORY_GB_RANGE
+from .commands import SLURM_WALLTIME as WALLTIME
+
 SCHEDULER_PORT = 8786
 
 
@@ -61,32 +63,17 @@ def slurm_settings(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = ArgumentParser(
-        prog="python -m tuning.slurm",
-        description="Start a Dask cluster of Slurm jobs for --scheduler of the Monte Carlo, "
-        "the tuners and the identification.",
-    )
-    parser.add_argument("--jobs", type=int, default=8, help=f"workers, in [1, {JOBS_MAX}]")
-    parser.add_argument("--queue", default=None, help="Slurm partition (sbatch -p)")
-    parser.add_argument("--account", default=None, help="Slurm account (sbatch -A)")
-    parser.add_argument(
-        "--memory-gb",
-        type=float,
-        default=4.0,
-        help=f"memory per worker [GB], in [{MEMORY_GB_RANGE[0]:g}, {MEMORY_GB_RANGE[1]:g}]",
-    )
-    parser.add_argument("--walltime", default=WALLTIME, help="per job, HH:MM:SS")
-    parser.add_argument(
-        "--venv", default=None, help="virtual environment the jobs activate (default: this one)"
-    )
-    parser.add_argument(
-        "--dry-run", action="store_true", help="print the job script and exit, submit nothing"
-    )
-    return parser
+    """The parser of `vesselsim slurm` (`tuning.commands`), as `python -m tuning.slurm`."""
+    return SLURM_COMMAND.parser("python -m tuning.slurm")
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    return run(build_parser().parse_args(argv))
+
+
+def run(args) -> int:
+    """`vesselsim slurm`: the options checked, then the cluster (or, --dry-run, its job
+    script)."""
     jobs = integer("--jobs", args.jobs, low=1, high=JOBS_MAX)
     memory = number("--memory-gb", args.memory_gb, low=MEMORY_GB_RANGE[0], high=MEMORY_GB_RANGE[1])
     parts = args.walltime.split(":")
@@ -102,7 +89,7 @@ def main(argv=None) -> int:
         return 0
     cluster.scale(jobs=jobs)
     print(f"slurm: {jobs} jobs submitted; scheduler at {cluster.scheduler_address}", flush=True)
-    print(f"  run e.g.: python -m tuning.monte_carlo --scheduler {cluster.scheduler_address}")
+    print(f"  run e.g.: vesselsim monte-carlo --scheduler {cluster.scheduler_address}")
     try:
         while True:
             time.sleep(60)

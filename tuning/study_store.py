@@ -20,7 +20,7 @@ import pathlib
 
 import numpy as np
 
-from vesselsim.user_input import partial_output, write_file_atomically
+from vesselsim.user_input import write_file_atomically, written_atomically
 
 from .members import GRID_COLUMNS, StudyConfig
 
@@ -92,12 +92,10 @@ class MemberStore:
             from .members import series_dataset
 
             path = self.path(record["index"]).with_suffix(".nc")
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with partial_output(path.with_suffix(".nc.partial")) as partial:
+            with written_atomically(path) as partial:
                 series_dataset({**record, "series": series}, config).to_netcdf(
                     partial, engine="h5netcdf"
                 )
-                partial.replace(path)
         write_file_atomically(self.path(record["index"]), json.dumps(record) + "\n")
 
     def finished(self, grid: dict) -> dict[int, dict]:

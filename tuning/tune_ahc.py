@@ -23,7 +23,7 @@ combination of seeds × Hs × Tp × headings, one `vmap`.
 
 Gradients. As in the crane tuner (`tuning.tune_crane`), the loaded loop is solved with an
 IMEX scheme at a fixed step, every saturation and the wire's slack law in their smooth
-forms (`default_dp_controller(smooth=True)`, `reference_wire(smooth=True)`, the crane's
+forms (`tuning.scenarios.for_gradients`: the scenario's DP and wire smooth; the crane's
 and the winch's `smooth`), so the cost is a smooth function of the gains and `jax.grad`
 is the derivative of the discrete map (checked against central differences in
 tests/tuning/test_tune_ahc.py). The scheme is the structured `vesselsim.solver.WireIMEX`
@@ -51,7 +51,7 @@ depends on the gains: at the defaults ∂(rms(τ ω)/P_max)/∂ log k is +3e-5 f
 −2e-4 for k_i and k_l (following the tip more closely takes less power), where the heave
 term's is −1.5e-5 to −7e-5. So the power term brakes k_p only, and only once the heave
 term has flattened; what holds a descent back is Adam's step (about the learning rate in
-log-gain a step) and the divergence guard (`tuning.tune_dp.descend`: a step whose loop
+log-gain a step) and the divergence guard (`tuning.descent.descend`: a step whose loop
 diverges is undone and the step halved). The washout time T_h is tuned only on request:
 the washout leaves about 1/(ω T_h) of the tip's heave in the payload's (2 % at T_h = 60 s,
 ω = 0.79 rad/s: the largest part of the default's residual), so on any window shorter
@@ -68,10 +68,8 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import functools
 import io
 import math
-import os
 import pathlib
 import sys
 import time
@@ -82,22 +80,15 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.flatten_util import ravel_pytree
 
+from vesselsim import options
 from vesselsim.control.crane import CraneController, default_crane_controller
 from vesselsim.control.design import load_winch_gains, save_winch_gains
 from vesselsim.control.winch import PayoutPlan, WinchGains
 from vesselsim.hydro import Environment
-from vesselsim.reference import (
-    PAYLOAD_MASS,
-    WIRE_LENGTH,
-    default_dp_controller,
-    reference_environment,
-    reference_model,
-    reference_payload,
-    reference_wire,
-)
-from vesselsim.simulate import SimulationError, canonical
+from vesselsim.reference import reference_scenario
+from vesselsim.scenario import Scenario
+from vesselsim.simulate import SimulationError, canonical, solve_closed_loop_fixed
 from vesselsim.solver import WireIMEX
 from vesselsim.system import (
     ClosedLoop,
@@ -105,35 +96,29 @@ from vesselsim.system import (
     DPController,
     VesselModel,
     WinchLoop,
-    closed_loop_vector_field,
     initial_closed_loop_state,
     with_winch_at_rest,
 )
 from vesselsim.user_input import (
-    ArgumentParser,
     input_file,
     number,
     output_folder,
-    partial_output,
     run_command,
     write_file_atomically,
+    written_atomically,
 )
 from vesselsim.winch import WinchParams
-from vesselsim.wire import PayloadParams
 
-from .cluster import add_cluster_arguments, cluster_arguments, optional_cluster
+from . import commands
+from .cluster import optional_cluster
 from .cost import steps_per_save
+from .descent import TuningResult, descend, score_designs
 from .distributed_cost import MEMBER_LABEL, MemberGradients
 from .scenarios import (
-    ITERATIONS_MAX,
-    LEARNING_RATE_MAX,
-    add_tuning_arguments,
-    iterations_arguments,
-    payload_argument,
-    step_count_argument,
-    tuning_arguments,
+    cached_by_digest,
+    for_gradients,
+    loaded_model,
 )
-from .tune_dp import TuningResult, descend, score_designs
 
 DEFAULT_HORIZON = 60.0  # s: see the module docstring
 DEFAULT_SETTLE = 5.0  # s: the first wave crests reach the tip in ~4 s
@@ -155,10 +140,7 @@ UNITS = {
     "ki": "N_m_per_rad",
     "washout_time": "s",
 }
-HS_RANGE = (0.0, 20.0)  # m, open at 0: the cost divides by the tip's heave
-TP_RANGE = (2.0, 30.0)  # s
-HEADING_MAX = 360.0  # deg, either sense
-WIRE_LENGTH_RANGE = (5.0, 250.0)  # m: the elements' stiffness grows as 1/l; the drum holds 300 m
+# The sea's, the load's and the wire's ranges are the command line's (`vesselsim.options`).
 MEMBERS_MAX = 1_000
 POWER_WEIGHT_MAX = 1e3
 
@@ -204,51 +186,61 @@ class AHCBatch(eqx.Module):
 
 
 def make_ahc_batch(
+    scenario: Scenario,
     seeds=(0,),
-    hs=(1.5,),
-    tp=(8.0,),
-    headings=(0.0,),
+    hs=None,
+    tp=None,
+    headings=None,
     horizon: float = DEFAULT_HORIZON,
     settle: float = DEFAULT_SETTLE,
-    payload: PayloadParams | None = None,
-    wire_length: float = WIRE_LENGTH,
     gains: WinchGains | None = None,
     params: WinchParams | None = None,
 ) -> AHCBatch:
-    """The AHC hold for every combination of seeds × hs [m] × tp [s] × headings [deg,
-    waves from, compass], `payload` (default: the reference 100 t) on `wire_length` [m] of
-    the reference wire, the winch `params` (default `WinchParams()`), initial `gains`
-    (default `WinchGains()`, compensation on); saved every `SAVE_DT` s over [0, horizon],
-    the cost's window from `settle` [s]."""
+    """The AHC hold of `scenario` (its model with its wire and payload, the wire's length
+    the one held; its DP and current) for every combination of seeds × hs [m] × tp [s] ×
+    headings [deg, waves from, compass] (each None: the scenario's sea's), each member's
+    sea `scenario.with_sea(...)`; the winch `params` (default: the scenario's lowering's
+    winch, else `WinchParams()`), initial `gains` (default: the scenario's lowering's
+    gains, else `WinchGains()`, compensation on); saved every `SAVE_DT` s over
+    [0, horizon], the cost's window from `settle` [s]. The wire's slack law and the
+    controllers' saturations are their smooth forms (`tuning.scenarios.for_gradients`)."""
+    sea = scenario.sea
     seeds = [int(s) for s in np.atleast_1d(seeds)]
     seas = [
         (s, float(h), float(t), float(d))
         for s in seeds
-        for h in np.atleast_1d(hs)
-        for t in np.atleast_1d(tp)
-        for d in np.atleast_1d(headings)
+        for h in np.atleast_1d(sea.hs if hs is None else hs)
+        for t in np.atleast_1d(sea.tp if tp is None else tp)
+        for d in np.atleast_1d(sea.waves_from_deg if headings is None else headings)
     ]
     if not seas:
         raise ValueError("the batch needs at least one seed, Hs, Tp and heading")
     if any(not (h > 0 and np.isfinite(h)) for _, h, _, _ in seas):
-        raise ValueError(f"hs must be finite and > 0 m, got {list(np.atleast_1d(hs))}")
+        raise ValueError(f"hs must be finite and > 0 m, got {sorted({h for _, h, _, _ in seas})}")
     if not (settle >= 0 and horizon - settle >= MIN_WINDOW):
         raise ValueError(
             f"the hold window [settle, horizon] must be at least {MIN_WINDOW:g} s, "
             f"got settle {settle} s, horizon {horizon} s"
         )
+    lowering = scenario.lowering
+    if gains is None:
+        gains = lowering.gains if lowering is not None and lowering.gains is not None else None
+    if params is None:
+        params = lowering.winch if lowering is not None and lowering.winch is not None else None
     gains = WinchGains() if gains is None else gains
     params = WinchParams() if params is None else params
-    dp = default_dp_controller(smooth=True)
-    wire = reference_wire(payload=payload, length=wire_length, smooth=True)
-    model = reference_model(wire=wire)
+    scenario = for_gradients(scenario)
+    dp = scenario.dp_controller()
+    model = loaded_model(scenario)
     q0 = initial_closed_loop_state(model, dp).q
     # The drive gains placed on the crane's own inertia at its pose, as in the case study.
     crane = default_crane_controller(model.multibody, q0[6:], smooth=True)
     state = initial_closed_loop_state(model, dp, q0, crane)
-    envs = [reference_environment(s, h, t, d) for s, h, t, d in seas]
+    envs = [
+        scenario.with_sea(seed=s, hs=h, tp=t, waves_from_deg=d).environment() for s, h, t, d in seas
+    ]
     envs = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *envs)
-    plan = PayoutPlan(wire_length, PLAN_SPEED)
+    plan = PayoutPlan(model.wire.length, PLAN_SPEED)
     ts = jnp.arange(0.0, horizon + SAVE_DT / 2, SAVE_DT)
     window = int(math.ceil(settle / SAVE_DT - 1e-9))
     labels = tuple(f"seed {s} Hs {h:g} m Tp {t:g} s from {d:g}°" for s, h, t, d in seas)
@@ -286,7 +278,8 @@ def tuned_names(theta: dict) -> list[str]:
 def solve_hold(loop: ClosedLoop, state0: ClosedLoopState, ts, steps: int, solver=None):
     """The closed loop `loop` from `state0` in fixed steps of `solver` (default
     `WireIMEX(method=METHOD)`), `steps` (static) of them between consecutive saves of the
-    uniform grid `ts` (T,) [s]. Pure, jittable, differentiable.
+    uniform grid `ts` (T,) [s] (`vesselsim.simulate.solve_closed_loop_fixed`). Pure,
+    jittable, differentiable.
 
     Returns (states, ok): the `ClosedLoopState` at each save (leading axis T) and a bool,
     False if a state is not finite or an implicit stage's chord iterations did not
@@ -295,26 +288,19 @@ def solve_hold(loop: ClosedLoop, state0: ClosedLoopState, ts, steps: int, solver
     re-runs the step's stages (module docstring).
     """
     solver = WireIMEX(method=METHOD) if solver is None else solver
-    terms = diffrax.ODETerm(closed_loop_vector_field)  # WireIMEX reads `loop` itself
-    dt = (ts[1] - ts[0]) / steps
-    solver_state = solver.init(terms, ts[0], ts[0] + dt, state0, loop)
-
-    def step(carry, t):
-        y, ok = carry
-        y, error, _, _, _ = solver.step(terms, t, t + dt, y, loop, solver_state, made_jump=False)
-        flat = ravel_pytree(error)[0]
-        return (y, ok & jnp.all(jnp.isfinite(flat))), None
-
-    step = jax.checkpoint(step, prevent_cse=False)
-
-    def interval(carry, t_save):
-        carry, _ = jax.lax.scan(step, carry, t_save + dt * jnp.arange(steps))
-        return carry, carry[0]
-
-    (_, ok), ys = jax.lax.scan(interval, (state0, jnp.asarray(True)), ts[:-1])
-    ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), state0, ys)
-    finite = jnp.all(jnp.isfinite(ravel_pytree(ys)[0]))
-    return ys, ok & finite
+    run = solve_closed_loop_fixed(
+        loop.plant,
+        loop.env,
+        loop.dp,
+        state0,
+        ts,
+        loop.crane,
+        loop.noise,
+        steps_per_save=steps,
+        solver=solver,
+        winch=loop.winch,
+    )
+    return run.state, run.result == diffrax.RESULTS.successful
 
 
 def member_terms(ys: ClosedLoopState, model: VesselModel, window: int, p_ref):
@@ -372,8 +358,8 @@ value_and_grad = jax.jit(jax.value_and_grad(_loss, has_aux=True), static_argname
 @dataclass(frozen=True)
 class AHCMember:
     """One member of the AHC tuning cost, for a Dask worker: its sea (seed, Hs [m], Tp
-    [s], heading [deg]), horizon, settle and fixed step [s], payload [kg], wire length
-    [m], the weights and the initial gains as (name, value) pairs."""
+    [s], heading [deg]), horizon, settle and fixed step [s], the weights, the initial
+    gains as (name, value) pairs and the scenario (`make_ahc_batch`'s)."""
 
     seed: int
     hs: float
@@ -382,25 +368,29 @@ class AHCMember:
     horizon: float
     settle: float
     dt: float
-    payload_mass: float
-    wire_length: float
     weights: AHCWeights
     initial: tuple
+    scenario: Scenario
+
+    def value_and_grad(self, theta):
+        """((J, aux), ∂J/∂θ) of this member at θ, as numpy (a worker's task)."""
+        batch = member_batch(self)
+        theta = jax.tree_util.tree_map(jnp.asarray, theta)
+        return jax.device_get(value_and_grad(theta, batch, self.weights, self.dt))
 
 
-@functools.lru_cache(maxsize=64)
-def _member_batch(spec: AHCMember) -> AHCBatch:
+@cached_by_digest()
+def member_batch(spec: AHCMember) -> AHCBatch:
     """The one-member batch of `spec`, built once per process; its labels are those of
     every member, so one program serves them all."""
     batch = make_ahc_batch(
+        spec.scenario,
         (spec.seed,),
         (spec.hs,),
         (spec.tp,),
         (spec.heading,),
         spec.horizon,
         spec.settle,
-        reference_payload(spec.payload_mass),
-        spec.wire_length,
         WinchGains(**dict(spec.initial)),
     )
     return dataclasses.replace(batch, labels=MEMBER_LABEL)
@@ -408,9 +398,7 @@ def _member_batch(spec: AHCMember) -> AHCBatch:
 
 def member_value_and_grad(theta, spec: AHCMember):
     """((J, aux), ∂J/∂θ) of the one member `spec` at θ, as numpy (a worker's task)."""
-    batch = _member_batch(spec)
-    theta = jax.tree_util.tree_map(jnp.asarray, theta)
-    return jax.device_get(value_and_grad(theta, batch, spec.weights, spec.dt))
+    return spec.value_and_grad(theta)
 
 
 def _host(theta: dict) -> dict:
@@ -444,10 +432,11 @@ class AHCTuning(TuningResult):
 
 
 def tune(
+    scenario: Scenario,
     seeds=(0, 1),
-    hs=(1.5,),
-    tp=(8.0,),
-    headings=(0.0,),
+    hs=None,
+    tp=None,
+    headings=None,
     horizon: float = DEFAULT_HORIZON,
     iterations: int = 10,
     learning_rate: float = 0.1,
@@ -457,20 +446,20 @@ def tune(
     progress: bool = True,
     dt: float = DEFAULT_DT,
     settle: float = DEFAULT_SETTLE,
-    payload: PayloadParams | None = None,
-    wire_length: float = WIRE_LENGTH,
     batch: AHCBatch | None = None,
     client=None,
 ) -> AHCTuning:
-    """Adam on θ (`to_params`) over the batch seeds × hs × tp × headings; returns the best
-    gains seen, with the history (`tuning.tune_dp.descend`: a diverged step is undone and
-    the step size halved).
+    """Adam on θ (`to_params`) over the batch seeds × hs × tp × headings of `scenario`
+    (`make_ahc_batch`: its vessel, wire and payload, the wire's length the one held;
+    hs, tp, headings None: the scenario's sea's); returns the best gains seen, with the
+    history (`tuning.descent.descend`: a diverged step is undone and the step size
+    halved).
 
     iterations >= 1; learning_rate > 0 (in θ: the relative change of a gain per step);
-    initial: the starting gains (default `WinchGains()`); washout: tune T_h too; dt: the
-    fixed step [s]; batch: a prepared `make_ahc_batch(...)` (overrides the sea states,
-    horizon, settle, payload, wire length and initial gains). client: a Dask client; each
-    member's value and gradient is then a task on its cluster
+    initial: the starting gains (default: the scenario's lowering's, else `WinchGains()`);
+    washout: tune T_h too; dt: the fixed step [s]; batch: a prepared `make_ahc_batch(...)`
+    (overrides the sea states, horizon, settle and initial gains). client: a Dask client;
+    each member's value and gradient is then a task on its cluster
     (`tuning.distributed_cost.MemberGradients`), summed in member order.
     """
     if not (isinstance(iterations, int) and iterations >= 1):
@@ -481,10 +470,13 @@ def tune(
         raise ValueError("give a batch or a client, not both: workers build their members")
     if batch is not None:
         initial = batch.gains
+    lowering = scenario.lowering
+    if initial is None and lowering is not None:
+        initial = lowering.gains
     initial = WinchGains() if initial is None else initial
     theta0 = to_params(initial, washout)
     if client is not None:
-        mass = float(PAYLOAD_MASS if payload is None else payload.mass)
+        sea = scenario.sea
         members = [
             AHCMember(
                 int(s),
@@ -494,22 +486,19 @@ def tune(
                 float(horizon),
                 float(settle),
                 float(dt),
-                mass,
-                float(wire_length),
                 weights,
                 _gains_pairs(initial),
+                scenario,
             )  # fmt: skip
             for s in seeds
-            for h in hs
-            for t in tp
-            for d in headings
+            for h in np.atleast_1d(sea.hs if hs is None else hs)
+            for t in np.atleast_1d(sea.tp if tp is None else tp)
+            for d in np.atleast_1d(sea.waves_from_deg if headings is None else headings)
         ]
         fn = MemberGradients(client, members, task=member_value_and_grad)
     else:
         if batch is None:
-            batch = make_ahc_batch(
-                seeds, hs, tp, headings, horizon, settle, payload, wire_length, initial
-            )
+            batch = make_ahc_batch(scenario, seeds, hs, tp, headings, horizon, settle, initial)
 
         def fn(theta):
             # θ as NumPy: after the first Adam update its arrays are committed to the
@@ -586,12 +575,8 @@ def plot_history(rows: list[dict], weights: AHCWeights, path) -> pathlib.Path:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Through a temporary file and one rename, as the text outputs: never a partial figure.
-    tmp = path.with_name(f".{path.name}.partial")
-    with partial_output(tmp):
+    with written_atomically(path) as tmp:  # never a partial figure
         fig.savefig(tmp, dpi=120, format="png")
-        os.replace(tmp, path)
     plt.close(fig)
     return path
 
@@ -600,120 +585,41 @@ def plot_history(rows: list[dict], weights: AHCWeights, path) -> pathlib.Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = ArgumentParser(
-        prog="python -m tuning.tune_ahc",
-        description="Tune the winch's heave compensation (payout feedback, drum-speed PI) "
-        "by gradient descent through the closed-loop simulation of a payload held on the "
-        "wire in waves.",
-    )
-    add_tuning_arguments(parser, horizon=DEFAULT_HORIZON)
-    parser.add_argument(
-        "--hs",
-        type=float,
-        nargs="+",
-        default=[1.5],
-        help=f"significant wave heights [m], in ({HS_RANGE[0]:g}, {HS_RANGE[1]:g}]",
-    )
-    parser.add_argument(
-        "--tp",
-        type=float,
-        nargs="+",
-        default=[8.0],
-        help=f"peak periods [s], in [{TP_RANGE[0]:g}, {TP_RANGE[1]:g}]",
-    )
-    parser.add_argument(
-        "--heading",
-        type=float,
-        nargs="+",
-        default=[0.0],
-        help=f"waves from [deg, compass], in [-{HEADING_MAX:g}, {HEADING_MAX:g}]",
-    )
-    parser.add_argument(
-        "--settle",
-        type=float,
-        default=DEFAULT_SETTLE,
-        help="start of the cost's hold window [s], at least "
-        f"{MIN_WINDOW:g} s before --horizon (default {DEFAULT_SETTLE:g})",
-    )
-    parser.add_argument(
-        "--wire-length",
-        type=float,
-        default=WIRE_LENGTH,
-        help=f"wire paid out while holding [m], in [{WIRE_LENGTH_RANGE[0]:g}, "
-        f"{WIRE_LENGTH_RANGE[1]:g}] (default {WIRE_LENGTH:g})",
-    )
-    parser.add_argument(
-        "--iterations", type=int, default=10, help=f"descent steps, in [1, {ITERATIONS_MAX}]"
-    )
-    parser.add_argument(
-        "--learning-rate",
-        type=float,
-        default=0.1,
-        help=f"Adam step in θ (the relative change of a gain), in (0, {LEARNING_RATE_MAX:g}]",
-    )
-    parser.add_argument(
-        "--dt",
-        type=float,
-        default=DEFAULT_DT,
-        help=f"fixed solver step [s], in (0, {DT_MAX:g}], at most {MAX_FIXED_STEPS} steps over "
-        f"--horizon (default {DEFAULT_DT:g})",
-    )
-    parser.add_argument(
-        "--power-weight",
-        type=float,
-        default=AHCWeights.power,
-        help=f"weight of the drum power term, in [0, {POWER_WEIGHT_MAX:g}] "
-        f"(default {AHCWeights.power:g})",
-    )
-    parser.add_argument("--washout", action="store_true", help="tune the washout time T_h too")
-    parser.add_argument(
-        "--out",
-        default="results/tuning/ahc",
-        metavar="DIR",
-        help="folder for winch_gains.json, history.csv and history.png (checked before the "
-        "tuning starts)",
-    )
-    parser.add_argument(
-        "--initial",
-        default=None,
-        metavar="FILE",
-        help="start from these winch gains (a winch_gains.json; default: WinchGains())",
-    )
-    add_cluster_arguments(parser)
-    return parser
-
-
-def _values(name: str, values, low: float, high: float, unit: str, low_open=False) -> list[float]:
-    return [number(name, v, low=low, high=high, low_open=low_open, unit=unit) for v in values]
+    """The parser of `vesselsim tune-ahc` (`tuning.commands`), as `python -m
+    tuning.tune_ahc`."""
+    return commands.TUNE_AHC_COMMAND.parser("python -m tuning.tune_ahc")
 
 
 def main(argv=None) -> int:
-    """The command line; every argument is checked before a model is built (ValueError
+    """`python -m tuning.tune_ahc`: `run` of the parsed command line."""
+    return run(build_parser().parse_args(argv))
+
+
+def run(args) -> int:
+    """`vesselsim tune-ahc`: every option is checked before a model is built (ValueError
     naming the option), a failed solve is a `SimulationError`."""
-    args = build_parser().parse_args(argv)
-    workers, scheduler = cluster_arguments(args)
-    seeds, heldout, horizon = tuning_arguments(args)
-    payload = payload_argument(args)
-    hs = _values("--hs", args.hs, *HS_RANGE, "m", low_open=True)
-    tp = _values("--tp", args.tp, *TP_RANGE, "s")
-    headings = _values("--heading", args.heading, -HEADING_MAX, HEADING_MAX, "deg")
+    workers, scheduler = options.cluster(args)
+    seeds, heldout, horizon, iterations, learning_rate = commands.tuning(args)
+    payload_mass, wire_length = options.load(args)
+    hs, tp, headings = options.seas(args)
+    for h in hs:
+        if h == 0.0:  # the cost divides by the tip's heave
+            raise ValueError("--hs must be > 0 m for the heave compensation's cost, got 0")
     members = len(seeds) * len(hs) * len(tp) * len(headings)
     if members > MEMBERS_MAX:
         raise ValueError(
             f"--seeds x --hs x --tp x --heading is {members} sea states; at most "
             f"{MEMBERS_MAX} are allowed"
         )
+    options.check_sea_validity([(h, t) for h in hs for t in tp], args.force)
     if horizon < MIN_WINDOW:
         raise ValueError(
             f"--horizon must be at least {MIN_WINDOW:g} s (the shortest hold window), "
             f"got {horizon:g}"
         )
     settle = number("--settle", args.settle, low=0.0, high=horizon - MIN_WINDOW, unit="s")
-    low, high = WIRE_LENGTH_RANGE
-    wire_length = number("--wire-length", args.wire_length, low=low, high=high, unit="m")
-    iterations, learning_rate = iterations_arguments(args)
     dt = number("--dt", args.dt, low=0.0, low_open=True, high=DT_MAX, unit="s")
-    step_count_argument(horizon, dt, MAX_FIXED_STEPS)
+    commands.step_count(horizon, dt, MAX_FIXED_STEPS)
     power_weight = number("--power-weight", args.power_weight, low=0.0, high=POWER_WEIGHT_MAX)
     weights = AHCWeights(power=power_weight)
     out = output_folder("--out", args.out)
@@ -733,14 +639,16 @@ def main(argv=None) -> int:
     print(
         f"tune_ahc: {members} sea state{'s' if members != 1 else ''} (seeds {seeds}, Hs {hs} m, "
         f"Tp {tp} s, from {headings}°), {horizon:g} s (window from {settle:g} s), "
-        f"fixed step {dt:g} s; payload {float(payload.mass) / 1e3:g} t on {wire_length:g} m"
+        f"fixed step {dt:g} s; payload {payload_mass / 1e3:g} t on {wire_length:g} m"
+    )
+    scenario = reference_scenario(
+        payload_mass=payload_mass, wire_length=wire_length, manoeuvre=False
     )
     tick = time.perf_counter()
     with optional_cluster(workers, scheduler, "tune_ahc") as client:
         result = tune(
-            seeds, hs, tp, headings, horizon, iterations, learning_rate, weights, initial,
-            args.washout, dt=dt, settle=settle, payload=payload, wire_length=wire_length,
-            client=client,
+            scenario, seeds, hs, tp, headings, horizon, iterations, learning_rate, weights,
+            initial, args.washout, dt=dt, settle=settle, client=client,
         )  # fmt: skip
     wall = time.perf_counter() - tick
     if not result.history:
@@ -748,9 +656,7 @@ def main(argv=None) -> int:
             "no step had a finite cost and a closed loop that solved; "
             "try a smaller --dt or other --initial gains"
         )
-    batch = make_ahc_batch(
-        heldout, hs, tp, headings, horizon, settle, payload, wire_length, result.initial
-    )
+    batch = make_ahc_batch(scenario, heldout, hs, tp, headings, horizon, settle, result.initial)
     try:
         scores = evaluate({"initial": result.initial, "tuned": result.design}, batch, weights, dt)
     except RuntimeError as err:
@@ -777,7 +683,7 @@ def main(argv=None) -> int:
         "horizon_s": horizon,
         "settle_s": settle,
         "dt_s": dt,
-        "payload_mass_kg": float(payload.mass),
+        "payload_mass_kg": payload_mass,
         "wire_length_m": wire_length,
         "weights": dataclasses.asdict(weights),
         "initial": gains_si(result.initial),

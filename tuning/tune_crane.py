@@ -19,7 +19,9 @@ with q_r the set-point, q_cd the reference model's output, τ the drive torques 
 each joint's inertia. The first term rewards a quick move (a faster reference model),
 the second punishes lag, overshoot and the sway the waves put into the joints, the third
 drive chatter. The batch cost is the mean over sea-state seeds; the descent, the
-divergence guard and the held-out comparison are those of `tuning.tune_dp`.
+divergence guard and the held-out comparison are `tuning.descent`'s. The vessel, its
+load, sea and current are the scenario's (`vesselsim.scenario.Scenario`; the paper's:
+`vesselsim.reference.reference_scenario()`).
 
 Run: python -m tuning.tune_crane --out results/tuning/crane_gains.json
 Then: vesselsim case-study --crane-gains results/tuning/crane_gains.json
@@ -28,6 +30,7 @@ Then: vesselsim case-study --crane-gains results/tuning/crane_gains.json
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from dataclasses import dataclass
 
@@ -38,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from vesselsim import options
 from vesselsim.control.crane import CraneController, default_crane_controller, joint_inertia
 from vesselsim.control.design import (
     CraneDesign,
@@ -48,31 +52,22 @@ from vesselsim.control.design import (
     save_crane_gains,
 )
 from vesselsim.hydro import Environment
-from vesselsim.reference import (
-    PAYLOAD_MASS,
-    default_dp_controller,
-    reference_environment,
-    reference_model,
-    reference_wire,
-)
+from vesselsim.reference import reference_scenario
+from vesselsim.scenario import Scenario
 from vesselsim.simulate import SimulationError, canonical, solve_closed_loop
 from vesselsim.system import ClosedLoopState, DPController, VesselModel, initial_closed_loop_state
-from vesselsim.user_input import ArgumentParser, input_file, number, output_file, run_command
-from vesselsim.wire import PayloadParams
+from vesselsim.user_input import input_file, number, output_file, run_command
 
-from .cluster import add_cluster_arguments, cluster_arguments, optional_cluster
+from . import commands
+from .cluster import optional_cluster
+from .descent import TuningResult, descend, score_designs
 from .design import logit
-from .distributed_cost import CraneMember, MemberGradients
+from .distributed_cost import MEMBER_LABEL, MemberGradients
 from .scenarios import (
-    ITERATIONS_MAX,
-    LEARNING_RATE_MAX,
-    add_tuning_arguments,
-    iterations_arguments,
-    payload_argument,
-    step_count_argument,
-    tuning_arguments,
+    cached_by_digest,
+    for_gradients,
+    loaded_model,
 )
-from .tune_dp import TuningResult, descend, score_designs
 
 MOVE_DEG = (20.0, -5.0, 5.0)  # set-point change of slew, luff, jib [deg]
 # s, the fixed KenCarp4 step. Newton iterations: at a fixed step the chord's frozen
@@ -113,13 +108,15 @@ class CraneBatch(eqx.Module):
 
 
 def make_crane_batch(
+    scenario: Scenario,
     seeds=(0,),
     horizon: float = DEFAULT_HORIZON,
     dt: float = SAVE_DT,
-    payload: PayloadParams | None = None,
 ) -> CraneBatch:
-    """The loaded crane move in the reference sea for each seed, `payload` on the wire
-    (default: the reference 100 t); cost saved every `dt` s.
+    """The loaded crane move of `scenario` (its model with its wire and payload, its DP)
+    in the scenario's sea for each seed (`Scenario.with_sea`); cost saved every `dt` s.
+    The wire's slack law and the controllers' saturations are their smooth forms
+    (`tuning.scenarios.for_gradients`).
 
     The drive gains are placed on the unloaded crane's inertia at the set-point, as the
     case study places them (`vesselsim.run_case_study`), so a tuned design carries over to
@@ -128,16 +125,22 @@ def make_crane_batch(
     if not horizon > 0 or not dt > 0 or dt > horizon:
         raise ValueError(f"horizon and dt must be > 0 s with dt <= horizon, got {horizon}, {dt}")
     seeds = [int(s) for s in np.atleast_1d(seeds)]
-    dp = default_dp_controller(smooth=True)
     # Smooth slack law: the cost's gradient reaches through a wire that may go slack.
-    model = reference_model(wire=reference_wire(payload=payload, smooth=True))
+    scenario = for_gradients(scenario)
+    dp = scenario.dp_controller()
+    model = loaded_model(scenario)
+    k = model.multibody.n_joints
+    if len(MOVE_DEG) != k:
+        raise ValueError(f"the crane move MOVE_DEG names {len(MOVE_DEG)} joints, the crane has {k}")
     q0 = initial_closed_loop_state(model, dp).q
     setpoint = q0[6:] + jnp.deg2rad(jnp.asarray(MOVE_DEG))
     # The wire is not part of the multibody: this is the unloaded crane's inertia.
     crane = default_crane_controller(model.multibody, setpoint, smooth=True)
     state = initial_closed_loop_state(model, dp, q0, crane)
     inertia = joint_inertia(model.multibody, setpoint)
-    members = [(model, reference_environment(s), state, crane, inertia) for s in seeds]
+    members = [
+        (model, scenario.with_sea(seed=s).environment(), state, crane, inertia) for s in seeds
+    ]
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *members)
     models, envs, states, cranes, inertias = canonical(stacked)
     ts = jnp.arange(0.0, horizon + dt / 2, dt)
@@ -213,7 +216,43 @@ def batch_cost(design: CraneDesign, batch: CraneBatch, weights=CraneWeights(), d
     return jnp.mean(cost), {"cost": cost, "terms": terms, "ok": ok}
 
 
+def _loss(theta, batch, weights, dt):
+    return batch_cost(from_params(theta), batch, weights, dt)
+
+
+#: ((J, aux), ∂J/∂θ) of the crane batch cost: one module-level program, so every call with
+#: a batch of the same shapes (and labels) reuses one compilation.
+value_and_grad = jax.jit(jax.value_and_grad(_loss, has_aux=True), static_argnames=("weights", "dt"))
+
+
+@dataclass(frozen=True)
+class CraneMember:
+    """One member of the crane tuning cost, for a Dask worker: a sea-state seed, the
+    horizon and fixed step [s], the weights and the scenario (`make_crane_batch`'s)."""
+
+    seed: int
+    horizon: float
+    dt: float
+    weights: CraneWeights
+    scenario: Scenario
+
+    def value_and_grad(self, theta):
+        """((J, aux), ∂J/∂θ) of this member at θ, as numpy (a worker's task)."""
+        batch = member_batch(self)
+        theta = jax.tree_util.tree_map(jnp.asarray, theta)
+        return jax.device_get(value_and_grad(theta, batch, self.weights, self.dt))
+
+
+@cached_by_digest()
+def member_batch(spec: CraneMember) -> CraneBatch:
+    """The one-member batch of `spec`, built once per process; its labels are those of
+    every member, so one program serves them all."""
+    batch = make_crane_batch(spec.scenario, (spec.seed,), spec.horizon)
+    return dataclasses.replace(batch, labels=MEMBER_LABEL)
+
+
 def tune(
+    scenario: Scenario,
     seeds=(0, 1),
     horizon: float = DEFAULT_HORIZON,
     iterations: int = 10,
@@ -222,93 +261,69 @@ def tune(
     initial: CraneDesign | None = None,
     progress: bool = True,
     dt: float = DEFAULT_DT,
-    payload: PayloadParams | None = None,
     client=None,
 ) -> TuningResult:
-    """Adam on θ over the loaded crane move for `seeds`, `payload` on the wire (default:
-    the reference 100 t); returns the best design seen. client: a Dask client; each
-    seed's value and gradient is then a task on its cluster, summed in seed order
-    (`tuning.distributed_cost.MemberGradients`)."""
+    """Adam on θ over the loaded crane move of `scenario` for `seeds` (its wire and
+    payload on the tip); returns the best design seen. initial: the design to start from
+    (default: the scenario's `crane_design`, else `default_crane_design()`). client: a
+    Dask client; each seed's value and gradient is then a task on its cluster, summed in
+    seed order (`tuning.distributed_cost.MemberGradients`)."""
     if not (isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
     if not learning_rate > 0:
         raise ValueError(f"learning_rate must be > 0, got {learning_rate}")
-    initial = default_crane_design() if initial is None else initial
+    if initial is None:
+        initial = scenario.crane_design
+    if initial is None:
+        initial = default_crane_design(scenario.model.multibody.n_joints)
     if client is not None:
-        mass = float(PAYLOAD_MASS if payload is None else payload.mass)
-        members = [CraneMember(int(s), float(horizon), float(dt), mass, weights) for s in seeds]
-        value_and_grad = MemberGradients(client, members)
+        members = [CraneMember(int(s), float(horizon), float(dt), weights, scenario) for s in seeds]
+        fn = MemberGradients(client, members)
     else:
-        batch = make_crane_batch(seeds, horizon, payload=payload)
+        batch = make_crane_batch(scenario, seeds, horizon)
 
-        def loss(theta):
-            return batch_cost(from_params(theta), batch, weights, dt)
+        def fn(theta):
+            return value_and_grad(theta, batch, weights, dt)
 
-        value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
     theta, history, rejected = descend(
-        value_and_grad, to_params(initial), iterations, learning_rate, progress, "crane"
+        fn, to_params(initial), iterations, learning_rate, progress, "crane"
     )
     return TuningResult(from_params(theta), initial, history, rejected)
 
 
 def evaluate(
+    scenario: Scenario,
     designs: dict[str, CraneDesign],
     seeds,
     horizon=DEFAULT_HORIZON,
     dt=DEFAULT_DT,
     weights=None,
-    payload: PayloadParams | None = None,
 ):
-    """Cost and terms of each design on `seeds` (e.g. held-out ones), `payload` on the wire."""
-    batch = make_crane_batch(seeds, horizon, payload=payload)
+    """Cost and terms of each design on `seeds` (e.g. held-out ones) of `scenario`."""
+    batch = make_crane_batch(scenario, seeds, horizon)
     weights = weights or CraneWeights()
     return score_designs(designs, lambda d: batch_cost(d, batch, weights, dt), batch.labels)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = ArgumentParser(
-        prog="python -m tuning.tune_crane",
-        description="Tune the crane drive and reference-model gains on the loaded case, "
-        "by gradient descent through the closed-loop simulation.",
-    )
-    add_tuning_arguments(parser, horizon=DEFAULT_HORIZON)
-    parser.add_argument(
-        "--iterations", type=int, default=10, help=f"descent steps, in [1, {ITERATIONS_MAX}]"
-    )
-    parser.add_argument(
-        "--learning-rate",
-        type=float,
-        default=0.1,
-        help=f"Adam step in θ (the relative change of a gain), in (0, {LEARNING_RATE_MAX:g}]",
-    )
-    parser.add_argument(
-        "--dt",
-        type=float,
-        default=DEFAULT_DT,
-        help=f"fixed solver step [s], in (0, {DT_MAX:g}], at most {MAX_FIXED_STEPS} steps over "
-        f"--horizon (default {DEFAULT_DT:g})",
-    )
-    parser.add_argument(
-        "--out",
-        default="results/tuning/crane_gains.json",
-        metavar="FILE.json",
-        help="gains file to write (checked before the tuning starts)",
-    )
-    parser.add_argument("--initial", default=None, metavar="FILE", help="start from these gains")
-    add_cluster_arguments(parser)
-    return parser
+    """The parser of `vesselsim tune-crane` (`tuning.commands`), as `python -m
+    tuning.tune_crane`."""
+    return commands.TUNE_CRANE_COMMAND.parser("python -m tuning.tune_crane")
 
 
 def main(argv=None) -> int:
-    """The command line; every argument is checked before a model is built (ValueError
+    """`python -m tuning.tune_crane`: `run` of the parsed command line."""
+    return run(build_parser().parse_args(argv))
+
+
+def run(args) -> int:
+    """`vesselsim tune-crane`: every option is checked before a model is built (ValueError
     naming the option), a failed solve is a `SimulationError`."""
-    args = build_parser().parse_args(argv)
-    workers, scheduler = cluster_arguments(args)
-    seeds, heldout, horizon = tuning_arguments(args)
-    payload = payload_argument(args)
-    iterations, learning_rate = iterations_arguments(args)
+    workers, scheduler = options.cluster(args)
+    seeds, heldout, horizon, iterations, learning_rate = commands.tuning(args)
+    payload_mass, _ = options.load(args)
     dt = number("--dt", args.dt, low=0.0, low_open=True, high=DT_MAX, unit="s")
-    step_count_argument(horizon, dt, MAX_FIXED_STEPS)
+    commands.step_count(horizon, dt, MAX_FIXED_STEPS)
     out = output_file("--out", args.out, ".json")
     initial = None
     if args.initial:
@@ -319,15 +334,16 @@ def main(argv=None) -> int:
             raise ValueError(
                 message if message.startswith("--initial") else f"--initial: {err}"
             ) from None
+    scenario = reference_scenario(payload_mass=payload_mass, manoeuvre=False)
     with optional_cluster(workers, scheduler, "tune_crane") as client:
         result = tune(
+            scenario,
             seeds,
             horizon,
             iterations,
             learning_rate,
             initial=initial,
             dt=dt,
-            payload=payload,
             client=client,
         )
     if not result.history:
@@ -337,7 +353,7 @@ def main(argv=None) -> int:
         )
     designs = {"default": default_crane_design(), "tuned": result.design}
     try:
-        scores = evaluate(designs, heldout, horizon, dt, payload=payload)
+        scores = evaluate(scenario, designs, heldout, horizon, dt)
     except RuntimeError as err:
         raise SimulationError(f"on the held-out seeds: {err}") from None
     d, t = scores["default"], scores["tuned"]

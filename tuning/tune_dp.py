@@ -14,36 +14,29 @@ Then: vesselsim case-study --gains results/tuning/dp_unloaded.json
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
-import time
-from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-import optax
 
+from vesselsim import options
 from vesselsim.control.design import Design, default_design, load_gains, save_gains
-from vesselsim.reference import PAYLOAD_MASS, reference_wire
+from vesselsim.reference import reference_scenario
+from vesselsim.scenario import Scenario
 from vesselsim.simulate import SimulationError
-from vesselsim.user_input import ArgumentParser, input_file, number, output_file, run_command
-from vesselsim.wire import PayloadParams
+from vesselsim.user_input import input_file, number, output_file, run_command
 
-from .cluster import add_cluster_arguments, cluster_arguments, optional_cluster
+from . import commands
+from .cluster import optional_cluster
 from .cost import DEFAULT_DT, CostWeights, batch_cost
+from .descent import TuningResult, descend, score_designs
 from .design import from_params, to_params
-from .distributed_cost import DPMember, MemberGradients
+from .distributed_cost import MEMBER_LABEL, MemberGradients
 from .scenarios import (
-    CASES,
-    ITERATIONS_MAX,
-    LEARNING_RATE_MAX,
     MODES,
-    add_tuning_arguments,
-    iterations_arguments,
+    cached_by_digest,
     make_batch,
-    payload_argument,
-    step_count_argument,
-    tuning_arguments,
 )
 
 DEFAULT_WEIGHTS = CostWeights()
@@ -56,21 +49,45 @@ DT_MAX = 1.0  # s: the largest --dt, the cost's save step
 MAX_FIXED_STEPS = 200_000
 
 
-@dataclass
-class TuningResult:
-    """The tuned design, the default it started from and the history of the descent."""
-
-    design: Design
-    initial: Design
-    history: list[dict] = field(default_factory=list)
-    rejected: list[dict] = field(default_factory=list)
+def _loss(theta, batch, weights, dt):
+    return batch_cost(from_params(theta, TP), batch, weights, dt=dt)
 
 
-def _finite(tree) -> bool:
-    return all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree_util.tree_leaves(tree))
+#: ((J, aux), ∂J/∂θ) of the DP batch cost: one module-level program, so every call with a
+#: batch of the same shapes (and labels) reuses one compilation.
+value_and_grad = jax.jit(jax.value_and_grad(_loss, has_aux=True), static_argnames=("weights", "dt"))
+
+
+@dataclasses.dataclass(frozen=True)
+class DPMember:
+    """One member of the DP tuning cost, for a Dask worker: a load case ("unloaded" /
+    "loaded"), a sea-state seed, the horizon and fixed step [s], the weights and the
+    scenario (`make_batch`'s)."""
+
+    case: str
+    seed: int
+    horizon: float
+    dt: float
+    weights: CostWeights
+    scenario: Scenario
+
+    def value_and_grad(self, theta):
+        """((J, aux), ∂J/∂θ) of this member at θ, as numpy (a worker's task)."""
+        batch = member_batch(self)
+        theta = jax.tree_util.tree_map(jnp.asarray, theta)
+        return jax.device_get(value_and_grad(theta, batch, self.weights, self.dt))
+
+
+@cached_by_digest()
+def member_batch(spec: DPMember):
+    """The one-member batch of `spec`, built once per process; its labels are those of
+    every member, so one program serves them all."""
+    batch = make_batch(spec.scenario, (spec.case,), (spec.seed,), spec.horizon)
+    return dataclasses.replace(batch, labels=MEMBER_LABEL)
 
 
 def tune(
+    scenario: Scenario,
     mode: str = "unloaded",
     seeds=(0, 1),
     horizon: float = 300.0,
@@ -81,18 +98,20 @@ def tune(
     progress: bool = True,
     dt: float = DEFAULT_DT,
     batch=None,
-    payload: PayloadParams | None = None,
     client=None,
 ) -> TuningResult:
-    """Adam on θ over the batch of `mode` × `seeds`; returns the best design seen.
+    """Adam on θ over the batch of `mode` × `seeds` of `scenario`; returns the best design
+    seen.
 
-    mode: "unloaded" or "robust"; seeds: sea-state seeds for tuning; horizon [s];
-    iterations >= 1; learning_rate > 0 (in θ, i.e. relative change of a gain per step);
-    dt: the fixed solver step [s]. batch: a prepared `make_batch(...)` (overrides mode,
-    seeds and horizon). payload: the load of the "loaded" members (default: 100 t).
-    client: a Dask client; each member's value and gradient is then a task on its
-    cluster (`tuning.distributed_cost.MemberGradients`), summed in member order, and
-    the result does not depend on the number of workers.
+    scenario: the vessel, its load (the "loaded" members carry its wire and payload as the
+    quasi-static load, `tuning.scenarios.make_batch`), sea, current and DP schedule (the
+    paper's: `vesselsim.reference.reference_scenario()`). mode: "unloaded" or "robust";
+    seeds: sea-state seeds for tuning; horizon [s]; iterations >= 1; learning_rate > 0 (in
+    θ, i.e. relative change of a gain per step); dt: the fixed solver step [s]. batch: a
+    prepared `make_batch(...)` (overrides mode, seeds and horizon). client: a Dask client;
+    each member's value and gradient is then a task on its cluster
+    (`tuning.distributed_cost.MemberGradients`), summed in member order, and the result
+    does not depend on the number of workers.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
@@ -104,186 +123,62 @@ def tune(
     if client is not None:
         if batch is not None:
             raise ValueError("give a batch or a client, not both: workers build their members")
-        value_and_grad = MemberGradients(
-            client, dp_members(mode, seeds, horizon, dt, weights, payload)
-        )
+        fn = MemberGradients(client, dp_members(scenario, mode, seeds, horizon, dt, weights))
     else:
         if batch is None:
-            batch = make_batch(MODES[mode], seeds, horizon, wire=reference_wire(payload=payload))
+            batch = make_batch(scenario, MODES[mode], seeds, horizon)
 
-        def loss(th):
-            return batch_cost(from_params(th, TP), batch, weights, dt=dt)
+        def fn(th):
+            return value_and_grad(th, batch, weights, dt)
 
-        value_and_grad = jax.jit(jax.value_and_grad(loss, has_aux=True))
     theta, history, rejected = descend(
-        value_and_grad, to_params(initial, TP), iterations, learning_rate, progress, mode
+        fn, to_params(initial, TP), iterations, learning_rate, progress, mode
     )
     return TuningResult(from_params(theta, TP), initial, history, rejected)
 
 
-def dp_members(mode, seeds, horizon, dt, weights=DEFAULT_WEIGHTS, payload=None):
+def dp_members(scenario: Scenario, mode, seeds, horizon, dt, weights=DEFAULT_WEIGHTS):
     """The `DPMember`s of `mode` × `seeds` in `make_batch`'s order (case, then seed)."""
-    mass = float(PAYLOAD_MASS if payload is None else payload.mass)
     return [
-        DPMember(case, int(seed), float(horizon), float(dt), mass, weights)
+        DPMember(case, int(seed), float(horizon), float(dt), weights, scenario)
         for case in MODES[mode]
         for seed in seeds
     ]
 
 
-def descend(value_and_grad, theta, iterations, learning_rate, progress=True, name=""):
-    """Adam from `theta`; returns (best θ, history, rejected steps).
-
-    value_and_grad(θ) -> ((cost, aux), grad) with aux["ok"] (bool array) and aux["terms"].
-    A step with a non-finite cost or gradient, or a failed member, is reported on stderr
-    and undone: θ returns to the best good point and the step size is halved.
-    """
-    rate = learning_rate
-    optimiser = optax.adam(rate)
-    opt_state = optimiser.init(theta)
-    history, rejected = [], []
-    best = (np.inf, theta)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=iterations, unit="step", desc=f"tune {name}".strip())
-    for step in range(iterations):
-        tick = time.perf_counter()
-        (cost, aux), grad = value_and_grad(theta)
-        ok = bool(np.all(np.asarray(aux["ok"]))) and _finite((cost, grad))
-        record = {
-            "step": step,
-            "cost": float(cost),
-            "terms": {k: float(np.mean(v)) for k, v in aux["terms"].items()},
-            "wall_s": time.perf_counter() - tick,
-        }
-        if bar is not None:
-            bar.update(1)
-        if not ok:
-            rejected.append(record)
-            print(
-                f"tune: step {step}: cost {float(cost):.4g}, closed loop ok "
-                f"{np.asarray(aux['ok']).tolist()}: the step diverged; keeping the last good "
-                f"gains (cost {best[0]:.4g}) and halving the step to {rate / 2:.3g}",
-                file=sys.stderr,
-            )
-            theta = best[1]
-            rate /= 2.0
-            optimiser = optax.adam(rate)
-            opt_state = optimiser.init(theta)
-            continue
-        history.append(record)
-        if float(cost) < best[0]:
-            best = (float(cost), theta)
-        updates, opt_state = optimiser.update(grad, opt_state, theta)
-        theta = optax.apply_updates(theta, updates)
-        if bar is not None:
-            bar.set_postfix(cost=f"{float(cost):.4g}")
-    if bar is not None:
-        bar.close()
-    return best[1], history, rejected
-
-
 def evaluate(
+    scenario: Scenario,
     designs: dict[str, Design],
     cases,
     seeds,
     horizon=300.0,
     dt=DEFAULT_DT,
     weights=DEFAULT_WEIGHTS,
-    payload: PayloadParams | None = None,
 ):
-    """Cost and terms of each design on the batch `cases` × `seeds` (e.g. held-out seeds),
-    the loaded members carrying `payload` (default: 100 t).
+    """Cost and terms of each design on the batch `cases` × `seeds` of `scenario` (e.g.
+    held-out seeds).
 
     Returns {name: {"cost": mean J, "terms": {term: mean}, "per_member": [J, ...]}}.
     """
-    batch = make_batch(cases, seeds, horizon, wire=reference_wire(payload=payload))
+    batch = make_batch(scenario, cases, seeds, horizon)
     return score_designs(designs, lambda d: batch_cost(d, batch, weights, dt=dt), batch.labels)
 
 
-def score_designs(designs: dict, cost_of, labels) -> dict:
-    """{name: {"cost", "terms", "per_member"}} of each design; cost_of(design) returns a
-    batch cost's (J, aux). RuntimeError naming the design if a member's solve failed."""
-    out = {}
-    for name, design in designs.items():
-        cost, aux = cost_of(design)
-        if not bool(np.all(np.asarray(aux["ok"]))):
-            raise RuntimeError(f"the closed loop of design {name!r} failed on {labels}")
-        out[name] = {
-            "cost": float(cost),
-            "terms": {k: float(np.mean(v)) for k, v in aux["terms"].items()},
-            "per_member": np.asarray(aux["cost"]).tolist(),
-        }
-    return out
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = ArgumentParser(
-        prog="python -m tuning.tune_dp",
-        description="Tune the DP PID and observer gains through the closed-loop simulation.",
-    )
-    parser.add_argument("--mode", default="unloaded", choices=list(MODES))
-    add_tuning_arguments(parser, horizon=300.0)
-    parser.add_argument(
-        "--iterations", type=int, default=20, help=f"descent steps, in [1, {ITERATIONS_MAX}]"
-    )
-    parser.add_argument(
-        "--learning-rate",
-        type=float,
-        default=0.05,
-        help=f"Adam step in θ (the relative change of a gain), in (0, {LEARNING_RATE_MAX:g}]",
-    )
-    parser.add_argument(
-        "--out",
-        default="results/tuning/dp_gains.json",
-        metavar="FILE.json",
-        help="gains file to write (checked before the tuning starts)",
-    )
-    parser.add_argument(
-        "--initial",
-        default=None,
-        metavar="FILE",
-        help="start from these gains (default: the pole-placement and observer-recipe defaults)",
-    )
-    parser.add_argument(
-        "--dt",
-        type=float,
-        default=None,
-        help=f"fixed solver step [s], in (0, {DT_MAX:g}], at most {MAX_FIXED_STEPS} steps over "
-        f"--horizon (default {DEFAULT_DT:g}; robust {LOADED_DT:g}: the load at the crane tip "
-        "makes the crane modes faster)",
-    )
-    parser.add_argument(
-        "--evaluate",
-        nargs="+",
-        metavar="FILE",
-        default=None,
-        help="no tuning: compare these gains files with the defaults on --heldout-seeds "
-        "and --cases",
-    )
-    parser.add_argument(
-        "--cases",
-        nargs="+",
-        default=None,
-        choices=list(CASES),
-        help="cases for --evaluate (default: those of --mode)",
-    )
-    add_cluster_arguments(parser)
-    return parser
+    """The parser of `vesselsim tune-dp` (`tuning.commands`), as `python -m tuning.tune_dp`."""
+    return commands.TUNE_DP_COMMAND.parser("python -m tuning.tune_dp")
 
 
-def compare(files, cases, seeds, horizon, designs=None, payload=None, dt=None) -> dict:
-    """Held-out cost of the defaults and of each gains file; prints a table. designs:
-    the files' designs, if already read; dt: the fixed step [s] (default: `LOADED_DT` if
-    the cases hold the loaded one, else `DEFAULT_DT`)."""
+def compare(scenario, files, cases, seeds, horizon, designs=None, dt=None) -> dict:
+    """Held-out cost of the defaults and of each gains file on `scenario`; prints a table.
+    designs: the files' designs, if already read; dt: the fixed step [s] (default:
+    `LOADED_DT` if the cases hold the loaded one, else `DEFAULT_DT`)."""
     if designs is None:
         designs = {str(f): load_gains(f, TP) for f in files}
     designs = {"default": default_design(), **designs}
     if dt is None:
         dt = LOADED_DT if "loaded" in cases else DEFAULT_DT
-    scores = evaluate(designs, cases, seeds, horizon, dt=dt, payload=payload)
+    scores = evaluate(scenario, designs, cases, seeds, horizon, dt=dt)
     base = scores["default"]
     print(f"held-out seeds {list(seeds)}, cases {list(cases)}, {horizon:g} s:")
     print(
@@ -309,12 +204,18 @@ def _gains(option: str, path) -> Design:
 
 
 def main(argv=None) -> int:
-    """The command line; every argument is checked before a model is built (ValueError
+    """`python -m tuning.tune_dp`: `run` of the parsed command line."""
+    return run(build_parser().parse_args(argv))
+
+
+def run(args) -> int:
+    """`vesselsim tune-dp`: every option is checked before a model is built (ValueError
     naming the option), a failed solve is a `SimulationError`."""
-    args = build_parser().parse_args(argv)
-    workers, scheduler = cluster_arguments(args)
-    seeds, heldout, horizon = tuning_arguments(args, tuning=not args.evaluate)
-    payload = payload_argument(args)
+    workers, scheduler = options.cluster(args)
+    seeds, heldout, horizon, iterations, learning_rate = commands.tuning(
+        args, tuning=not args.evaluate
+    )
+    payload_mass, _ = options.load(args)
     if args.dt is None:
         dt = LOADED_DT if "loaded" in MODES[args.mode] else DEFAULT_DT
     else:
@@ -325,18 +226,20 @@ def main(argv=None) -> int:
         cases = args.cases or MODES[args.mode]
         if args.dt is None:
             dt = LOADED_DT if "loaded" in cases else DEFAULT_DT
-        step_count_argument(horizon, dt, MAX_FIXED_STEPS)
+        commands.step_count(horizon, dt, MAX_FIXED_STEPS)
         designs = {str(f): _gains("--evaluate", f) for f in args.evaluate}
-        compare(args.evaluate, cases, heldout, horizon, designs, payload, dt)
+        scenario = reference_scenario(payload_mass=payload_mass)
+        compare(scenario, args.evaluate, cases, heldout, horizon, designs, dt)
         return 0
     if args.cases:
         raise ValueError("--cases applies to --evaluate only; the tuning's cases are --mode's")
-    step_count_argument(horizon, dt, MAX_FIXED_STEPS)
-    iterations, learning_rate = iterations_arguments(args)
+    commands.step_count(horizon, dt, MAX_FIXED_STEPS)
     out = output_file("--out", args.out, ".json")
     initial = _gains("--initial", args.initial) if args.initial else None
+    scenario = reference_scenario(payload_mass=payload_mass)
     with optional_cluster(workers, scheduler, "tune_dp") as client:
         result = tune(
+            scenario,
             args.mode,
             seeds,
             horizon,
@@ -344,7 +247,6 @@ def main(argv=None) -> int:
             learning_rate,
             initial=initial,
             dt=dt,
-            payload=payload,
             client=client,
         )
     if not result.history:
@@ -355,12 +257,12 @@ def main(argv=None) -> int:
     cases = MODES[args.mode]
     try:
         scores = evaluate(
+            scenario,
             {"default": default_design(), "tuned": result.design},
             cases,
             heldout,
             horizon,
             dt=dt,
-            payload=payload,
         )
     except RuntimeError as err:
         raise SimulationError(f"on the held-out seeds: {err}") from None

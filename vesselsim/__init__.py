@@ -10,8 +10,10 @@ applies Jᵀ in one place and names each contribution (`Signals.quasi_forces`).
 Layout: `kinematics`, `multibody`, `ports` (the port step), `hydro/`, `thrusters`, `wire`,
 `control/` (reference models, DP, allocation, thrust control, observer, crane drives,
 `design`: gains and their files), `system` (the model: plant, controllers, state, vector
-fields), `simulate` (every solve and the chunked driver), `reference` (MODEL.md §12–13,
-imported by no core module), `studies/` (case study, DP runs, their I/O and figures),
+fields), `simulate` (every solve and the chunked driver), `scenario` (what to simulate as
+one value: model, environment, operation, controllers, solver settings), `reference`
+(MODEL.md §12–13 and `reference_scenario`, imported by no core module), `studies/` (case
+study, DP runs, lowering, their I/O and figures; each takes a `Scenario`),
 `analysis` (metrics), `constants`, `cli`. Everything a user needs is exported here.
 
 Importing vesselsim turns on JAX's float64 mode: the physics mixes 1e7 kg masses with
@@ -21,7 +23,7 @@ The public names below load their submodule on first use (PEP 562). That keeps
 `vesselsim --help` quick, and lets the command line choose equinox's runtime-error mode
 before equinox is imported (see `vesselsim.cli.console_main`).
 
-Importing vesselsim also sets two XLA:CPU flags (`vesselsim._xla_flags`); they take effect
+Importing vesselsim also sets two XLA:CPU flags (`vesselsim.xla_flags`); they take effect
 when vesselsim is imported before the first JAX computation. It leaves the process's CPU
 affinity alone: jaxlib 0.10.2's batched LAPACK kernels, which could deadlock its CPU
 runtime on two or more CPUs, are gone from the model (its small solves are closed forms and
@@ -30,7 +32,7 @@ unrolled factorisations, `vesselsim.linalg`), so nothing needs pinning to one CP
 
 import importlib as _importlib
 
-from vesselsim._xla_flags import add_safe_cpu_flags as _add_safe_cpu_flags
+from vesselsim.xla_flags import add_safe_cpu_flags as _add_safe_cpu_flags
 
 _add_safe_cpu_flags()
 
@@ -142,7 +144,18 @@ _EXPORTS = {
         "solve_multibody",
         "solver_name",
     ),
+    ".scenario": (
+        "Layout",
+        "Lowering",
+        "Scenario",
+        "Sea",
+        "Solver",
+        "WindSpec",
+        "design_dp",
+        "design_mass_damping3",
+    ),
     ".reference": (
+        "REFERENCE_LAYOUT",
         "PAYLOAD_MASS",
         "SEA_FROM_DEG",
         "SEA_HS",
@@ -157,6 +170,7 @@ _EXPORTS = {
         "reference_model",
         "reference_multibody",
         "reference_payload",
+        "reference_scenario",
         "reference_sea_state",
         "reference_thrusters",
         "reference_wire",

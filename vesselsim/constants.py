@@ -4,6 +4,9 @@ Every default density and gravitational acceleration in vesselsim refers to thes
 that needs other values carries them as array leaves (`Hydrodynamics.rho`, `.g`).
 """
 
-RHO_WATER = 1025.0  # sea water [kg/m³]
-GRAVITY = 9.81  # [m/s²]
-STEEL_DENSITY = 7850.0  # [kg/m³]: the wire and the reference payload
+RHO_WATER = 1025.0
+"""Density of sea water [kg/m³]."""
+GRAVITY = 9.81
+"""Gravitational acceleration g [m/s²]."""
+STEEL_DENSITY = 7850.0
+"""Density of steel [kg/m³]: the wire and the reference payload."""

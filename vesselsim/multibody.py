@@ -26,12 +26,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _validation as check
+from . import validation as check
 from .constants import GRAVITY
 from .kinematics import alpha_transpose, axis_angle, beta, rotation, skew
 from .linalg import spd_solve
 
 JOINT_KINDS = ("revolute", "prismatic")
+"""The joint kinds a `Link` may have: a rotation about, or a slide along, its joint axis."""
 
 
 def _one_of_joint_kinds(name, kind, link) -> None:

@@ -137,9 +137,18 @@ HULL_PANELS = (100, 22, 8)
 #: The wetted surfaces of `reference_hydrodynamics`: MODEL.md §8's bottom, or the box's
 #: bottom, sides and ends (`vesselsim.hydro.waves.WettedBox`).
 WETTED = ("bottom", "hull")
-SEA_HS, SEA_TP, SEA_GAMMA, SEA_COMPONENTS = 1.5, 8.0, 3.0, 50
-SEA_FROM_DEG = 0.0  # waves from the north: they travel towards 180°
-CURRENT = (-0.2, 0.0, 0.0)  # m/s NED: 0.2 m/s flowing south
+SEA_HS = 1.5
+"""The reference sea's significant wave height [m] (MODEL.md §12)."""
+SEA_TP = 8.0
+"""The reference sea's peak period [s]."""
+SEA_GAMMA = 3.0
+"""The reference sea's JONSWAP peak enhancement γ [-]."""
+SEA_COMPONENTS = 50
+"""The reference sea's number of regular components."""
+SEA_FROM_DEG = 0.0
+"""Where the reference sea comes from [deg, compass]: the north, so it travels towards 180°."""
+CURRENT = (-0.2, 0.0, 0.0)
+"""The reference current [m/s], NED: 0.2 m/s flowing south."""
 
 
 # --- Wind (not in MODEL.md: the wind subsystem's own reference) ---------------------------
@@ -319,8 +328,10 @@ def case_study_schedule() -> StepSchedule:
 
 # --- Wire and payload (MODEL.md §11–12) ----------------------------------------------
 
-PAYLOAD_MASS = 100e3  # kg, steel
-WIRE_LENGTH = 40.0  # m
+PAYLOAD_MASS = 100e3
+"""The reference payload's dry mass [kg], a steel block (MODEL.md §12)."""
+WIRE_LENGTH = 40.0
+"""The reference wire's unstretched length [m]."""
 
 
 def reference_payload(mass=PAYLOAD_MASS, volume=None) -> PayloadParams:
@@ -455,8 +466,8 @@ def default_dp_controller(
     )
 
 
-#: The reference vessel's names of its thrusters and crane joints in the outputs.
 REFERENCE_LAYOUT = Layout(("main_stbd", "main_port", "tunnel"), ("slew", "luff", "jib"))
+"""The reference vessel's names of its thrusters and crane joints in the outputs."""
 
 
 def reference_scenario(
@@ -503,6 +514,8 @@ def reference_scenario(
         solver=Solver() if solver is None else solver,
         lowering=lowering,
         smooth=smooth,
+        name="reference (MODEL.md §12-13)",
+        paper=True,
     )
 
 

@@ -138,6 +138,8 @@ class Scenario:
     crane_design: crane drive gains (`vesselsim.CraneDesign`; None: pole placement at the
     unloaded pose). solver: the solve's settings. lowering: the winch's operation (None:
     a fixed wire length). smooth: the smooth variants of saturations (for gradients).
+    name: what the outputs call the scenario. paper: whether it is the paper's configuration
+    (MODEL.md §12), so that the reports compare it with the paper's findings.
     """
 
     model: VesselModel
@@ -153,6 +155,8 @@ class Scenario:
     solver: Solver = field(default_factory=Solver)
     lowering: Lowering | None = None
     smooth: bool = False
+    name: str = "custom"
+    paper: bool = False
 
     def __post_init__(self):
         m = int(np.shape(self.thrusters.radius)[0])

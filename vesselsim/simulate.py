@@ -26,8 +26,8 @@ import optimistix as optx
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float
 
-from . import _validation as check
 from . import ports
+from . import validation as check
 from .control.crane import CraneController, default_crane_controller
 from .hydro.model import Environment
 from .kinematics import beta
@@ -296,16 +296,24 @@ def solver_name(solver: diffrax.AbstractSolver) -> str:
     return f"{type(solver).__name__} IMEX (dense implicit part, {kind})"
 
 
-def closed_loop_terms(solver: diffrax.AbstractSolver, model: VesselModel):
+def closed_loop_terms(
+    solver: diffrax.AbstractSolver, model: VesselModel, unflatten: Callable | None = None
+):
     """The diffrax terms for `solver`: (explicit, stiff) for diffrax's IMEX solvers, else one
-    term (`WireIMEX` evaluates its split itself)."""
+    term (`WireIMEX` evaluates its split itself). unflatten: the state's
+    `jax.flatten_util.ravel_pytree` unravel, for terms on the flat state vector (None:
+    on the `ClosedLoopState`)."""
+
+    def term(field):
+        if unflatten is None:
+            return diffrax.ODETerm(field)
+        return diffrax.ODETerm(lambda t, y, args: ravel_pytree(field(t, unflatten(y), args))[0])
+
     if isinstance(solver, IMEX_SOLVERS):
         if model.wire is None:
             raise ValueError(f"{type(solver).__name__} is an IMEX solver: it needs a wire model")
-        return diffrax.MultiTerm(
-            diffrax.ODETerm(closed_loop_explicit_field), diffrax.ODETerm(closed_loop_stiff_field)
-        )
-    return diffrax.ODETerm(closed_loop_vector_field)
+        return diffrax.MultiTerm(term(closed_loop_explicit_field), term(closed_loop_stiff_field))
+    return term(closed_loop_vector_field)
 
 
 @eqx.filter_jit
@@ -382,58 +390,119 @@ def solve_closed_loop_fixed(
     *,
     steps_per_save: int,
     solver: diffrax.AbstractSolver | None = None,
+    winch: WinchLoop | None = None,
 ) -> ClosedLoopRun:
-    """The closed loop in fixed steps: `steps_per_save` (static) steps of the explicit
-    diffrax `solver` (default `diffrax.Tsit5`) between consecutive save times of the
-    uniform grid `ts` [s], so the step is (ts[1] − ts[0]) / steps_per_save. Pure, jittable,
-    differentiable.
+    """The closed loop in fixed steps: `steps_per_save` (static) steps of `solver` between
+    consecutive save times of the uniform grid `ts` [s], so the step is
+    (ts[1] − ts[0]) / steps_per_save. Pure, jittable, differentiable.
 
-    The steps are diffrax's own (`solver.step`), driven by two nested `lax.scan`s instead
+    solver: an explicit diffrax solver (default `diffrax.Tsit5`), one of diffrax's IMEX
+    solvers (with a wire: the split of `closed_loop_terms`) or `WireIMEX` (its tolerances
+    do not steer a fixed step; its error only reports a stage that did not converge).
+    winch: a winch paying out the model's wire (`vesselsim.system.WinchLoop`; state0 then
+    has its `winch` and `winch_control`).
+
+    The steps are the solver's own (`solver.step`), driven by two nested `lax.scan`s instead
     of `diffeqsolve`: with a constant step there is nothing for diffrax's loop to decide,
     and in reverse mode its loop (a checkpointed while loop that carries the save buffer)
-    is what costs. Each step's reverse pass re-runs that step's stages (diffrax
-    checkpoints them); the scan keeps only what that needs, about 3.4 kB per step. The
-    states are those of `diffeqsolve` with `ConstantStepSize` to rounding
-    (tests/test_fixed_step.py); `benchmarks/bench_gradient_cost.py --solve diffeqsolve`
-    times the other way.
+    is what costs. Each step's reverse pass re-runs that step's stages (diffrax's solvers
+    checkpoint them; a `WireIMEX` step is checkpointed whole); the scan keeps only what
+    that needs, about 3.4 kB per step of Tsit5. The states are those of `diffeqsolve` with
+    `ConstantStepSize` to rounding (tests/test_fixed_step.py);
+    `benchmarks/bench_gradient_cost.py --solve diffeqsolve` times the other way.
 
-    `run.result` is `successful` when every saved state is finite (a fixed step has no
-    other way to fail), else `nonfinite`; `run.num_steps` is the steps taken.
+    `run.result` is `nonfinite` where a saved state is not finite, else
+    `nonlinear_divergence` where a step's implicit solve did not converge (a step's
+    non-finite error estimate or failed result), else `successful`; `run.num_steps` is the
+    steps taken.
     """
     solver = diffrax.Tsit5() if solver is None else solver
-    if isinstance(solver, (WireIMEX, *IMEX_SOLVERS)):
-        raise ValueError(
-            f"solve_closed_loop_fixed takes an explicit diffrax solver, got {type(solver).__name__}"
+    loop = ClosedLoop(model, env, ctrl, crane, noise, winch)
+    if isinstance(solver, WireIMEX):
+        # It reads the state's blocks itself (and works on one flat vector inside its
+        # step); nothing reads between the steps, so it keeps no dense output.
+        solver = dataclasses.replace(solver, saves_on_steps=True)
+        ys, ok = fixed_steps(
+            solver,
+            closed_loop_terms(solver, model),
+            state0,
+            loop,
+            ts,
+            steps_per_save,
+            checkpoint=True,
         )
-    loop = ClosedLoop(model, env, ctrl, crane, noise)
-    # The solver works on one flat vector: its stage sums, buffers and their transposes
-    # are then one operation each, not one per state leaf (12 % off forward and reverse).
-    flat0, unflatten = ravel_pytree(state0)
+        flat = ravel_pytree(ys)[0]
+    else:
+        check_root_tolerances(solver)
+        # The solver works on one flat vector: its stage sums, buffers and their
+        # transposes are then one operation each, not one per state leaf (12 % off
+        # forward and reverse).
+        flat0, unflatten = ravel_pytree(state0)
+        terms = closed_loop_terms(solver, model, unflatten)
+        flat, ok = fixed_steps(solver, terms, flat0, loop, ts, steps_per_save)
+        ys = jax.vmap(unflatten)(flat)
+    results = diffrax.RESULTS
+    result = results.where(ok, results.successful, results.nonlinear_divergence)
+    result = results.where(jnp.all(jnp.isfinite(flat)), result, results.nonfinite)
+    signals = jax.vmap(lambda t, s: closed_loop_rhs(t, s, loop)[1])(ts, ys)
+    num_steps = jnp.asarray((ts.shape[0] - 1) * steps_per_save)
+    return ClosedLoopRun(ts, ys, signals, num_steps, result)
 
-    def flat_field(t, y, args):
-        return ravel_pytree(closed_loop_vector_field(t, unflatten(y), args))[0]
 
-    terms = diffrax.ODETerm(flat_field)
+def check_root_tolerances(solver: diffrax.AbstractSolver) -> None:
+    """ValueError for an implicit diffrax solver whose root finder has no tolerances of its
+    own: at a fixed step no step-size controller lends it its rtol and atol (as
+    `diffeqsolve` with `ConstantStepSize` requires); give e.g.
+    `diffrax.KenCarp4(root_finder=optimistix.Newton(rtol=1e-8, atol=1e-8))`."""
+    if not isinstance(solver, diffrax.AbstractImplicitSolver):
+        return
+    for name in ("rtol", "atol"):
+        value = getattr(solver.root_finder, name, 0.0)
+        if not (isinstance(value, (int, float)) or eqx.is_array(value)):
+            raise ValueError(
+                f"{type(solver).__name__} at a fixed step needs its root finder's {name}: "
+                "give root_finder=optimistix.Newton(rtol=..., atol=...) (or diffrax.VeryChord)"
+            )
+
+
+def fixed_steps(
+    solver: diffrax.AbstractSolver,
+    terms,
+    y0,
+    args,
+    ts: Float[Array, " T"],
+    steps_per_save: int,
+    *,
+    checkpoint: bool = False,
+):
+    """(ys, ok): `steps_per_save` (static) steps of `solver` on `terms` from y0 between
+    consecutive times of the uniform grid `ts` [s], and the states at every ts (leading
+    axis T, y0 first). ok (bool): every step's result successful and its error estimate
+    (where the solver has one) finite. checkpoint (static): checkpoint each step whole, so
+    that reverse mode keeps one state a step and re-runs the step (for a solver whose step
+    would keep its every stage: `WireIMEX`'s stage scan)."""
     dt = (ts[1] - ts[0]) / steps_per_save
-    solver_state = solver.init(terms, ts[0], ts[0] + dt, flat0, loop)
+    solver_state = solver.init(terms, ts[0], ts[0] + dt, y0, args)
 
     def step(carry, t):
-        y, state = carry
-        y, _, _, state, _ = solver.step(terms, t, t + dt, y, loop, state, made_jump=False)
-        return (y, state), None
+        y, state, ok = carry
+        y, error, _, state, result = solver.step(terms, t, t + dt, y, args, state, made_jump=False)
+        ok = ok & (result == diffrax.RESULTS.successful)
+        if error is not None:
+            ok = ok & jnp.all(jnp.isfinite(ravel_pytree(error)[0]))
+        return (y, state, ok), None
+
+    if checkpoint:
+        step = jax.checkpoint(step, prevent_cse=False)
 
     def save_interval(carry, t_save):
         carry, _ = jax.lax.scan(step, carry, t_save + dt * jnp.arange(steps_per_save))
         return carry, carry[0]
 
-    _, flat = jax.lax.scan(save_interval, (flat0, solver_state), ts[:-1])
-    flat = jnp.concatenate([flat0[None], flat])
-    ys = jax.vmap(unflatten)(flat)
-    finite = jnp.all(jnp.isfinite(flat))
-    result = diffrax.RESULTS.where(finite, diffrax.RESULTS.successful, diffrax.RESULTS.nonfinite)
-    signals = jax.vmap(lambda t, s: closed_loop_rhs(t, s, loop)[1])(ts, ys)
-    num_steps = jnp.asarray((ts.shape[0] - 1) * steps_per_save)
-    return ClosedLoopRun(ts, ys, signals, num_steps, result)
+    init = (y0, solver_state, jnp.asarray(True))
+    (_, _, ok), ys = jax.lax.scan(save_interval, init, ts[:-1])
+    ys = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), y0, ys)
+    return ys, ok
 
 
 def check_times(ts) -> Array:

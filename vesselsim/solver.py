@@ -1,6 +1,8 @@
 """IMEX stepping of the closed loop with a small, structured implicit block (`WireIMEX`).
 
-What is stiff in the closed loop, and nothing else, is implicit:
+What is stiff in the closed loop, and nothing else, is implicit (the split is defined
+once, in `vesselsim.system`: `system.stiff_terms`, `system.STIFF_BLOCKS`; this module
+evaluates those terms at its stages' port velocities and solves for them):
 
 - the wire: its element forces (k_w ≈ 2.5e7 N/m on nodes of ≈ 10² kg, over-damped) give
   real eigenvalues down to −10⁴ s⁻¹, and they act on the crane tip, whose effective mass
@@ -69,18 +71,24 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .control.crane import CraneController
 from .linalg import cholesky_solve, inv3, inv_small
 from .step_control import SaveTimeSteps
 from .system import (
     ClosedLoop,
     ClosedLoopState,
+    StiffPorts,
+    StiffTerms,
     closed_loop_explicit_field,
     closed_loop_pose,
     dp_command,
     joint_damping,
+    load_feedforward,
     stage_loop,
-    thruster_local_derivative,
+    stiff_port_terms,
+    stiff_state_rates,
+    stiff_terms,
+    thruster_rates,
+    thruster_states,
 )
 from .wire import WireState, elastic_loads, element_pull
 
@@ -116,6 +124,17 @@ class PortCoupling(eqx.Module):
         """W = Γ Σ: port velocity change per unit port impulse [1/kg, 1/(kg·m²)]."""
         return self.to_velocity @ self.to_quasi
 
+    def thruster_inflow(self, p: Float[Array, " n"]) -> Float[Array, " t"]:
+        """u_T = Γ_T p + offset (t,) [m/s]: each thruster's axial speed at momentum p."""
+        return self.inflow @ p + self.inflow_offset
+
+    def stiff_ports(self, u: Float[Array, " m"], inflow=None) -> StiffPorts:
+        """The `system.StiffPorts` of port velocities u (m0,) (tip, then joints) and the
+        thrusters' inflows (t,) (None where not yet known)."""
+        if self.tip_position is None:
+            return StiffPorts(None, None, u, inflow)
+        return StiffPorts(self.tip_position, u[0:3], u[3:], inflow)
+
 
 def port_coupling(loop: ClosedLoop, q: Float[Array, " n"], at_pose=None) -> PortCoupling:
     """`PortCoupling` of the plant at pose q (n,) (at_pose: its `closed_loop_pose`, where
@@ -143,8 +162,7 @@ def port_coupling(loop: ClosedLoop, q: Float[Array, " n"], at_pose=None) -> Port
     m0 = force_map.shape[1]
     to_quasi = force_map
     if plant.wire is not None:
-        ff = loop.crane.load_feedforward if isinstance(loop.crane, CraneController) else 0.0
-        to_quasi = to_quasi.at[6:, 0:3].multiply(1.0 - ff)
+        to_quasi = to_quasi.at[6:, 0:3].multiply(1.0 - load_feedforward(loop.crane))
     current_b = at.rotation.T @ loop.env.current
     offset = -tp.direction @ current_b
     return PortCoupling(tip, velocity_map[:m0], to_quasi, velocity_map[m0:], offset, lower)
@@ -253,7 +271,7 @@ class ErrorScale(eqx.Module):
         return out
 
 
-class _Blocks(eqx.Module):
+class StageBlocks(eqx.Module):
     """Block-tridiagonal factorisation over (u, V_1..V_N): a port block of size m0, then
     3 × 3 node blocks (none without a wire)."""
 
@@ -292,14 +310,7 @@ class _Blocks(eqx.Module):
         return jnp.concatenate([x_port, x_nodes.reshape(-1, n)])
 
 
-def _port_forces(u, tip_force, damping, has_wire):
-    """φ = [F, −K_d u_j]: the port forces of the implicit block."""
-    if not has_wire:
-        return -damping * u
-    return jnp.concatenate([tip_force, -damping * u[3:]])
-
-
-def _stage_matrix(loop, coupling: PortCoupling, pos, vel, u, damping, hg) -> _Blocks:
+def stage_matrix(loop, coupling: PortCoupling, pos, vel, u, damping, hg) -> StageBlocks:
     """Factor of ∂r/∂(u, V) of the stage residual at wire nodes (pos, vel) (N, 3) and port
     velocities u (m0,), step factor hγ.
 
@@ -312,7 +323,7 @@ def _stage_matrix(loop, coupling: PortCoupling, pos, vel, u, damping, hg) -> _Bl
     eye = jnp.eye(m0)
     params = loop.plant.wire
     if params is None:
-        return _Blocks(
+        return StageBlocks(
             inv_small(eye + hg * mobility * damping[None, :]), None, None, None, None, None
         )
     tip = coupling.tip_position
@@ -342,7 +353,7 @@ def _stage_matrix(loop, coupling: PortCoupling, pos, vel, u, damping, hg) -> _Bl
         lam_i = lower[i] @ inv[i - 1]
         inv.append(inv3(diag[i] - lam_i @ upper[i - 1]))
         lam.append(lam_i)
-    return _Blocks(port_inv, port_upper, lam1, jnp.stack(inv), jnp.stack(lam), upper)
+    return StageBlocks(port_inv, port_upper, lam1, jnp.stack(inv), jnp.stack(lam), upper)
 
 
 class WireIMEX(diffrax.AbstractAdaptiveSolver):
@@ -423,9 +434,8 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
 
     def func(self, terms, t0, y0, args):
         explicit = closed_loop_explicit_field(t0, y0, args)
-        damping = joint_damping(args.crane, args.plant.multibody.n_joints)
         thrust = dp_command(args, t0, y0).thrust
-        stiff = _stiff_field(stage_loop(args, y0), y0, port_coupling(args, y0.q), damping, thrust)
+        stiff = stiff_field(stage_loop(args, y0), y0, port_coupling(args, y0.q), thrust)
         return jax.tree_util.tree_map(jnp.add, explicit, stiff)
 
     def step(self, terms, t0, t1, y0: ClosedLoopState, args: ClosedLoop, solver_state, made_jump):
@@ -459,7 +469,7 @@ class WireIMEX(diffrax.AbstractAdaptiveSolver):
 
             def explicit_stage():
                 # Stage 0 is explicit (a_00 = 0): Y_0 = y0.
-                stiff = _stiff_field(loop, y0, coupling, damping, command.thrust)
+                stiff = stiff_field(loop, y0, coupling, command.thrust)
                 return flat0, ravel(stiff), jnp.zeros(())
 
             def implicit_stage():
@@ -527,51 +537,28 @@ def _full(a_lower, s) -> np.ndarray:
     return out
 
 
-def _thruster_rates(loop, y, x, thrust_cmd, inflow):
-    """(ω̇_p, u̇_a, ż) stacked (3, m) at thruster states x = (ω_p, u_a, z) (3, m)."""
-    (d_shaft, d_duct), (_, d_integral) = thruster_local_derivative(
-        loop, x[0], x[1], x[2], thrust_cmd, inflow
-    )
-    return jnp.stack([d_shaft, d_duct, d_integral])
-
-
-def _thruster_states(y):
-    return jnp.stack([y.shaft_speed, y.duct_speed, y.thrust_integral])
-
-
 def _with_thruster_states(y, x):
     return eqx.tree_at(
         lambda s: (s.shaft_speed, s.duct_speed, s.thrust_integral), y, (x[0], x[1], x[2])
     )
 
 
-def _thruster_matrix(loop, y, x, inflow, thrust_cmd, hg):
+def _thruster_matrix(loop, x, inflow, thrust_cmd, hg):
     """(I − hγ ∂f_T/∂x)⁻¹ per thruster (m, 3, 3) at thruster states x (3, m): each
     thruster's own (ω_p, u_a, z) block (the torque limit switches with ω_p, so the matrix
     is taken at each iteration's own x: Newton)."""
-    jac = jax.jacfwd(lambda xx: _thruster_rates(loop, y, xx, thrust_cmd, inflow))(x)  # (3,m,3,m)
+    jac = jax.jacfwd(lambda xx: thruster_rates(loop, xx, thrust_cmd, inflow))(x)  # (3,m,3,m)
     blocks = jnp.einsum("aibi->iab", jac)  # thruster i's own block; others are exactly zero
     return inv3(jnp.eye(3)[None] - hg * blocks)
 
 
-def _stiff_field(loop: ClosedLoop, y: ClosedLoopState, coupling: PortCoupling, damping, thrust_cmd):
-    """The implicit part at y: Σ φ on p; ẋ = v and the element accelerations on the wire;
-    the thrusters' shaft and duct-flow rates."""
-    u = coupling.to_velocity @ y.p
-    zeros = jax.tree_util.tree_map(jnp.zeros_like, y)
-    inflow = coupling.inflow @ y.p + coupling.inflow_offset
-    rates = _thruster_rates(loop, y, _thruster_states(y), thrust_cmd, inflow)
-    zeros = _with_thruster_states(zeros, rates)
-    params = loop.plant.wire
-    if params is None:
-        return eqx.tree_at(lambda s: s.p, zeros, coupling.to_quasi @ (-damping * u))
-    acc, force, _ = elastic_loads(
-        params, y.wire.pos, y.wire.vel, coupling.tip_position, u[0:3], loop.plant.hydro.rho
-    )
-    phi = _port_forces(u, force, damping, True)
-    return eqx.tree_at(
-        lambda s: (s.p, s.wire), zeros, (coupling.to_quasi @ phi, WireState(y.wire.vel, acc))
-    )
+def stiff_field(loop: ClosedLoop, y: ClosedLoopState, coupling: PortCoupling, thrust_cmd):
+    """The implicit part at y (`system.stiff_terms` at the port velocities Γ p): Σ φ on
+    p; ẋ = v and the element accelerations on the wire; the thrusters' local loops.
+    loop: as `system.stage_loop` gives it; thrust_cmd: T_c (m,) [N]."""
+    at = coupling.stiff_ports(coupling.to_velocity @ y.p, coupling.thruster_inflow(y.p))
+    terms = stiff_terms(loop, y, at, thrust_cmd)
+    return stiff_state_rates(y, terms, coupling.to_quasi @ terms.port_forces())
 
 
 def _stage_solve(
@@ -590,45 +577,46 @@ def _stage_solve(
     left to the iterations). `guess`: a state whose p, wire velocities and thruster
     states are the first guess of Y's (the previous stage's solution).
 
-    Returns (Y, f_I(Y), the last correction's size relative to its tolerance)."""
-    params, rho = loop.plant.wire, loop.plant.hydro.rho
-    has_wire = params is not None
+    Returns (Y, f_I(Y), the last correction's size relative to its tolerance).
+
+    The stiff terms are `system.stiff_port_terms` and `system.thruster_rates` (the split's
+    one definition) at the iterates' port velocities, nodes and thruster states."""
+    has_wire = loop.plant.wire is not None
     u_z = coupling.to_velocity @ z.p
     mobility = coupling.mobility
-    x_z = _thruster_states(z)
+    x_z = thruster_states(z)
 
-    def loads(u, vel, x):
-        if not has_wire:
-            acc, phi, pos = None, _port_forces(u, None, damping, False), None
-        else:
-            pos = z.wire.pos + hg * vel
-            acc, force, _ = elastic_loads(params, pos, vel, coupling.tip_position, u[0:3], rho)
-            phi = _port_forces(u, force, damping, True)
-        p = z.p + hg * (coupling.to_quasi @ phi)
-        inflow = coupling.inflow @ p + coupling.inflow_offset
-        return acc, phi, pos, p, _thruster_rates(loop, z, x, thrust_cmd, inflow)
+    def loads(u, vel, x) -> tuple[StiffTerms, Array | None, Array]:
+        """The stiff terms at port velocities u, node velocities vel and thruster states
+        x, with the node positions and momentum they put the stage at."""
+        pos = z.wire.pos + hg * vel if has_wire else None
+        wire = WireState(pos, vel) if has_wire else None
+        terms = stiff_port_terms(loop, wire, coupling.stiff_ports(u))
+        p = z.p + hg * (coupling.to_quasi @ terms.port_forces())
+        rates = thruster_rates(loop, x, thrust_cmd, coupling.thruster_inflow(p))
+        return dataclasses.replace(terms, thrusters=rates), pos, p
 
     u = coupling.to_velocity @ guess.p
     vel = guess.wire.vel if has_wire else None
-    x = _thruster_states(guess)
+    x = thruster_states(guess)
     pos = z.wire.pos + hg * vel if has_wire else None
-    blocks = _stage_matrix(loop, coupling, pos, vel, u, damping, hg)
-    inflow_z = coupling.inflow @ z.p + coupling.inflow_offset
+    blocks = stage_matrix(loop, coupling, pos, vel, u, damping, hg)
+    inflow_z = coupling.thruster_inflow(z.p)
     inverse = blocks.inverse()
     m0 = u.shape[0]
     sizes = []
     for _ in range(iterations):
-        acc, phi, _, _, rates = loads(u, vel, x)
+        terms, _, _ = loads(u, vel, x)
         # Newton on the thrusters (see the module docstring).
-        thruster_inv = _thruster_matrix(loop, z, x, inflow_z, thrust_cmd, hg)
-        r_port = u - u_z - hg * (mobility @ phi)
-        r_nodes = vel - z.wire.vel - hg * acc if has_wire else None
+        thruster_inv = _thruster_matrix(loop, x, inflow_z, thrust_cmd, hg)
+        r_port = u - u_z - hg * (mobility @ terms.port_forces())
         if has_wire:
+            r_nodes = vel - z.wire.vel - hg * terms.wire.vel  # the rate of vel: the nodes' ẍ
             d = inverse @ jnp.concatenate([r_port, r_nodes.reshape(-1)])
             du, dvel = d[:m0], d[m0:].reshape(-1, 3)
         else:
             du, dvel = inverse @ r_port, None
-        dx = jnp.einsum("iab,bi->ai", thruster_inv, x - x_z - hg * rates)
+        dx = jnp.einsum("iab,bi->ai", thruster_inv, x - x_z - hg * terms.thrusters)
         u, x = u - du, x - dx
         size = jnp.maximum(
             jnp.max(jnp.abs(du) / (scale.angle + 1e-3 * jnp.abs(u))),
@@ -646,14 +634,9 @@ def _stage_solve(
     rate = sizes[-1] / jnp.maximum(sizes[-2], 1e-300) if iterations > 1 else jnp.zeros(())
     estimate = jnp.where(rate < 1.0, rate / (1.0 - rate) * sizes[-1], jnp.inf)
     size = jnp.where(sizes[-1] < 1e-6, sizes[-1], estimate)
-    acc, phi, pos, p, rates = loads(u, vel, x)
-    f_p = coupling.to_quasi @ phi
-    zeros = jax.tree_util.tree_map(jnp.zeros_like, z)
-    zeros = _with_thruster_states(zeros, rates)
-    z = _with_thruster_states(z, x)
-    if not has_wire:
-        f_im = eqx.tree_at(lambda s: s.p, zeros, f_p)
-        return eqx.tree_at(lambda s: s.p, z, p), f_im, size
-    f_im = eqx.tree_at(lambda s: (s.p, s.wire), zeros, (f_p, WireState(vel, acc)))
-    y = eqx.tree_at(lambda s: (s.p, s.wire), z, (p, WireState(pos, vel)))
+    terms, pos, p = loads(u, vel, x)
+    f_im = stiff_state_rates(z, terms, coupling.to_quasi @ terms.port_forces())
+    y = eqx.tree_at(lambda s: s.p, _with_thruster_states(z, x), p)
+    if has_wire:
+        y = eqx.tree_at(lambda s: s.wire, y, WireState(pos, vel))
     return y, f_im, size

@@ -7,27 +7,34 @@ crane tip, the crane drives on the joints. `ClosedLoop` adds the environment, th
 chain (`DPController`: thrusters, thrust control, allocation, reference model, PID,
 observer) and the crane drives; it is the `args` of every solve.
 
-One evaluation of the right-hand side (`closed_loop_rhs`) is a pipeline (see `ports`):
+One evaluation of the right-hand side (`closed_loop_rhs`) is a pipeline of stages (see
+`ports`), each a named function that reads the port step and returns a typed output:
 
-1. `ports.kinematics`: ω = B⁻¹ p, frames, B, f_p and every port, once;
-2. measurement → observer → DP PID → allocation → thrust control (the controllers see
-   the measured [N, E, ψ] and their own states, never the true state);
-3. each subsystem returns its port force into `ports.Forces`;
-4. `ports.quasi_forces` applies Jᵀ once; ṗ = f_p + their sum, q̇ = β ω.
+1. `loop_kinematics`: ω = B⁻¹ p, frames, B, f_p and every port, once;
+2. `dp_command`: measurement → reference model → DP PID → observer → allocation (the
+   controllers see the measured [N, E, ψ] and their own states, never the true state);
+3. `thruster_stage`, `hull_loads`, `crane_drives` (dispatched on the crane's type at
+   trace time: a `CraneController`, a `JointHold` or None), `wire_stage` (and its
+   `winch_stage`), `wind_loads`: each returns its port force and its state derivative;
+4. `ports.quasi_forces` applies Jᵀ once to the `ports.Forces`; ṗ = f_p + their sum,
+   q̇ = β ω; `loop_signals` names what the stages computed.
 
 `Signals` carries every named contribution (`quasi_forces`), so "what did the waves do"
 is `run.signals.quasi_forces.waves`.
 
-Stiffness and the IMEX split: the wire's element forces (and the tip force they put on
-the multibody, real eigenvalues down to −10⁴ s⁻¹), the crane drives' rate feedback
-(`joint_damping`, ≈ −21 s⁻¹) and each thruster's local loop (`thruster_local_derivative`,
-≈ −25 s⁻¹) are stiff; everything else is not. `closed_loop_explicit_field` is the rest
-and `closed_loop_stiff_field` the difference; `vesselsim.solver.WireIMEX` takes the stiff
-terms implicitly through their ports.
+Stiffness and the IMEX split, defined once (`stiff_terms`, `STIFF_BLOCKS`): the wire's
+element forces (on its nodes and on the crane tip, real eigenvalues down to −10⁴ s⁻¹),
+the crane drives' rate feedback (`joint_damping`, ≈ −21 s⁻¹) and each thruster's local
+loop (`thruster_local_derivative`, ≈ −25 s⁻¹) are stiff, each a function of its port
+velocities (`StiffPorts`); everything else is not. `closed_loop_explicit_field` is the
+model without them, `closed_loop_stiff_field` them through the port step's Jᵀ, and
+`vesselsim.solver.WireIMEX` takes the same terms implicitly through its stage's port maps.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from typing import Any
 
 import diffrax
@@ -37,8 +44,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _validation as check
 from . import ports
+from . import validation as check
 from .control.allocation import ThrustAllocation, allocate_saturated
 from .control.crane import CraneController, CraneState, crane_drive, crane_initial_state
 from .control.dp import DPParams, dp_derivative
@@ -105,6 +112,7 @@ from .wind.loads import Windage, crane_wind_forces, hull_wind_load
 from .wire import (
     WireParams,
     WireState,
+    elastic_loads,
     static_tip_force,
     tip_loads,
     top_force,
@@ -338,11 +346,6 @@ def _smooth_flag(x, smooth):
     return jax.nn.sigmoid(50.0 * x) if smooth else jnp.where(x > 0, 1.0, 0.0)
 
 
-def _feedforward(crane) -> Array | float:
-    """The crane drives' load feed-forward share (0 without a `CraneController`)."""
-    return crane.load_feedforward if isinstance(crane, CraneController) else 0.0
-
-
 def closed_loop_pose(loop: ClosedLoop, q: Float[Array, " n"]) -> ports.Pose:
     """The port step's `ports.Pose` of the plant at q (n,), with the tip port where the
     plant has a wire."""
@@ -351,7 +354,7 @@ def closed_loop_pose(loop: ClosedLoop, q: Float[Array, " n"]) -> ports.Pose:
     return ports.pose(plant.multibody, plant.added_mass(), q, tip)
 
 
-def _crane_windage(loop: ClosedLoop):
+def crane_windage(loop: ClosedLoop):
     """The plant's crane windage where the wind blows on it, else None."""
     plant = loop.plant
     if loop.env.wind is None or plant.windage is None or plant.multibody.n_joints == 0:
@@ -359,18 +362,22 @@ def _crane_windage(loop: ClosedLoop):
     return plant.windage.crane
 
 
-def _kinematics(
-    loop: ClosedLoop, state: ClosedLoopState, momentum_rate: bool, at_pose=None
+def loop_kinematics(
+    loop: ClosedLoop, state: ClosedLoopState, at_pose=None, *, momentum_rate: bool = True
 ) -> ports.Kinematics:
+    """The port step of the closed loop at `state`: ω, f_p (unless `momentum_rate` is
+    False: the stiff part needs none) and every port the model reads, once: the crane tip
+    with a wire, the thrusters, and with f_p the crane links where the wind blows on them.
+    at_pose: `closed_loop_pose(loop, state.q)` where the caller already has it."""
     plant = loop.plant
-    crane_wind = _crane_windage(loop) if momentum_rate else None
+    crane_wind = crane_windage(loop) if momentum_rate else None
     return ports.kinematics(
         plant.multibody,
         plant.added_mass(),
         state.q,
         state.p,
         tip=plant.tip if plant.wire is not None else None,
-        thruster_points=loop.dp.thrusters.position if momentum_rate else None,
+        thruster_points=loop.dp.thrusters.position,
         momentum_rate=momentum_rate,
         at_pose=at_pose,
         link_points=None if crane_wind is None else crane_wind.center,
@@ -443,6 +450,194 @@ def dp_command(loop: ClosedLoop, t, state: ClosedLoopState) -> DPCommand:
     )
 
 
+# --- The IMEX split: what is stiff ----------------------------------------------------
+#
+# The one definition of the split. The stiff terms, each a function of its port
+# velocities (`StiffPorts`):
+#
+#   term                                         ports and state blocks it moves
+#   the wire's element forces (elastic, damping) the tip port (F); wire nodes (ẋ = v, ẍ)
+#   the crane drives' rate feedback −K_d q̇_c     the joint port (τ_d)
+#   each thruster's local loop                   shaft_speed, duct_speed, thrust_integral
+#
+# Everything else is explicit, the winch's drum and drive among them. `stiff_terms`
+# evaluates the stiff terms; `closed_loop_rhs(part="explicit")` is the model without
+# them; `closed_loop_stiff_field` maps them through the port step's Jᵀ, and
+# `vesselsim.solver.WireIMEX` through its stage's port maps (`solver.PortCoupling`).
+
+#: The state blocks with a stiff rate (`stiff_state_rates`); the stiff rate of every
+#: other block is zero.
+STIFF_BLOCKS = ("p", "wire", "shaft_speed", "duct_speed", "thrust_integral")
+
+
+class StiffPorts(eqx.Module):
+    """The port velocities the stiff terms read (and the tip's position: no stiff term
+    moves q, so it is known wherever they are evaluated).
+
+    tip_position, tip_velocity: (3,) the crane tip, NED [m, m/s]; None without a wire.
+    joint_rates: (k,) q̇_c [rad/s or m/s]. inflow: (m,) u_T, each thruster's speed through
+    the water along its axis [m/s] (`thruster_inflow`).
+    """
+
+    tip_position: Float[Array, "3"] | None
+    tip_velocity: Float[Array, "3"] | None
+    joint_rates: Float[Array, " k"]
+    inflow: Float[Array, " m"] | None
+
+
+class StiffTerms(eqx.Module):
+    """The stiff terms at one state (`stiff_terms`).
+
+    tip_force: (3,) the wire's element 1 on the tip, NED [N] (None without a wire); its
+        joint rows are net of the drives' load feed-forward once mapped (`load_feedforward`).
+    drive_torque: (k,) τ_d = −K_d q̇_c on the joint port [N·m or N].
+    wire: the nodes' (ẋ = v, elastic and damping accelerations), or None.
+    thrusters: (3, m) (ω̇_p, u̇_a, ż) of the thrusters' local loops, or None where not
+        evaluated (`stiff_port_terms`).
+    """
+
+    tip_force: Float[Array, "3"] | None
+    drive_torque: Float[Array, " k"]
+    wire: WireState | None
+    thrusters: Float[Array, "3 m"] | None
+
+    def port_forces(self) -> Float[Array, " m0"]:
+        """φ = [F, τ_d] (3 + k with a wire, else k): the port forces, in the order of
+        `solver.PortCoupling`'s port velocities."""
+        if self.tip_force is None:
+            return self.drive_torque
+        return jnp.concatenate([self.tip_force, self.drive_torque])
+
+
+@functools.singledispatch
+def joint_damping(crane, k: int) -> Float[Array, " k"]:
+    """The crane drives' rate-feedback gains (k,) [N·m·s/rad]: K_d of a `CraneController`,
+    the damping of a `JointHold`, zero without drives (crane None).
+
+    Why it is singled out: the drives are tuned on the joints' vessel-fixed inertia, but a
+    joint on the floating vessel has a smaller effective inertia, so −K_d q̇_c puts a real
+    eigenvalue near −21 s⁻¹ on the reference crane, five times faster than anything else
+    of the explicit part. An explicit stage would be limited by it to steps of ≈ 0.15 s;
+    the IMEX solver takes it implicitly (`vesselsim.solver`).
+    """
+    raise TypeError(_crane_type_error(crane))
+
+
+@joint_damping.register(CraneController)
+def _controller_damping(crane: CraneController, k: int):
+    return crane.gains.kd
+
+
+@joint_damping.register(JointHold)
+def _hold_damping(crane: JointHold, k: int):
+    return crane.damping
+
+
+@joint_damping.register(type(None))
+def _no_damping(crane, k: int):
+    return jnp.zeros(k)
+
+
+def _crane_type_error(crane) -> str:
+    return f"crane must be a CraneController, a JointHold or None, got {type(crane).__name__}"
+
+
+def drive_damping_torque(crane, joint_rates: Float[Array, " k"]) -> Float[Array, " k"]:
+    """τ_d = −K_d q̇_c (k,) [N·m]: the drives' stiff rate feedback at joint rates (k,)."""
+    return -joint_damping(crane, joint_rates.shape[0]) * joint_rates
+
+
+def without_rate_feedback(crane, torque: Float[Array, " k"], joint_rates) -> Float[Array, " k"]:
+    """Drive torques `torque` (k,) [N·m] less their stiff rate feedback
+    (`drive_damping_torque` at joint rates (k,)): τ + K_d q̇_c, the explicit part's."""
+    return torque + joint_damping(crane, joint_rates.shape[0]) * joint_rates
+
+
+@functools.singledispatch
+def load_feedforward(crane) -> Array | float:
+    """The share of the measured tip load the crane drives feed forward: a
+    `CraneController`'s `load_feedforward`, 0 for a `JointHold` or free joints."""
+    raise TypeError(_crane_type_error(crane))
+
+
+@load_feedforward.register(CraneController)
+def _controller_feedforward(crane: CraneController):
+    return crane.load_feedforward
+
+
+@load_feedforward.register(JointHold)
+@load_feedforward.register(type(None))
+def _no_feedforward(crane):
+    return 0.0
+
+
+def stiff_port_terms(loop: ClosedLoop, wire: WireState | None, at: StiffPorts) -> StiffTerms:
+    """The stiff terms on the multibody's ports and the wire nodes (`StiffTerms` without
+    its thrusters): the wire's elastic and damping loads at nodes `wire` (one pass over the
+    elements, `wire.elastic_loads`) and the drives' rate feedback.
+
+    loop: as `stage_loop` gives it (its plant's wire at the state's payout)."""
+    torque = drive_damping_torque(loop.crane, at.joint_rates)
+    params = loop.plant.wire
+    if params is None:
+        return StiffTerms(None, torque, None, None)
+    acc, force, _ = elastic_loads(
+        params, wire.pos, wire.vel, at.tip_position, at.tip_velocity, loop.plant.hydro.rho
+    )
+    return StiffTerms(force, torque, WireState(wire.vel, acc), None)
+
+
+def thruster_rates(loop: ClosedLoop, x: Float[Array, "3 m"], thrust_cmd, inflow):
+    """(ω̇_p, u̇_a, ż) stacked (3, m): the thrusters' stiff local loops at their states
+    x = (ω_p, u_a, z) (3, m), commands T_c (m,) [N] and inflows u_T (m,) [m/s]
+    (`thruster_local_derivative`)."""
+    (d_shaft, d_duct), (_, d_integral) = thruster_local_derivative(
+        loop, x[0], x[1], x[2], thrust_cmd, inflow
+    )
+    return jnp.stack([d_shaft, d_duct, d_integral])
+
+
+def thruster_states(state: ClosedLoopState) -> Float[Array, "3 m"]:
+    """The thrusters' stiff states (ω_p, u_a, z) of `state`, stacked (3, m)."""
+    return jnp.stack([state.shaft_speed, state.duct_speed, state.thrust_integral])
+
+
+def stiff_terms(loop: ClosedLoop, state: ClosedLoopState, at: StiffPorts, thrust_cmd):
+    """Every stiff term at `state` and port velocities `at`, thrust commands T_c (m,) [N]
+    (`StiffTerms`; loop as in `stiff_port_terms`)."""
+    terms = stiff_port_terms(loop, state.wire, at)
+    rates = thruster_rates(loop, thruster_states(state), thrust_cmd, at.inflow)
+    return dataclasses.replace(terms, thrusters=rates)
+
+
+def stiff_state_rates(state: ClosedLoopState, terms: StiffTerms, momentum_rate) -> ClosedLoopState:
+    """The stiff part's d(state)/dt: `momentum_rate` (n,) on p (the stiff port forces
+    through the caller's port maps), the wire's and thrusters' rates of `terms`, zero on
+    every block not in `STIFF_BLOCKS`."""
+    x = terms.thrusters
+    rates = {
+        "p": momentum_rate,
+        "wire": terms.wire,
+        "shaft_speed": x[0],
+        "duct_speed": x[1],
+        "thrust_integral": x[2],
+    }
+    names = [name for name in STIFF_BLOCKS if getattr(state, name) is not None]
+    zeros = jax.tree_util.tree_map(jnp.zeros_like, state)
+    return eqx.tree_at(
+        lambda s: tuple(getattr(s, name) for name in names),
+        zeros,
+        tuple(rates[name] for name in names),
+    )
+
+
+def stiff_ports(loop: ClosedLoop, kin: ports.Kinematics) -> StiffPorts:
+    """The `StiffPorts` of the port step `kin` (`loop_kinematics`)."""
+    tip = None if kin.tip is None else kin.tip.position
+    inflow = thruster_inflow(loop, kin.rotation, kin.thrusters.velocity)
+    return StiffPorts(tip, kin.tip_velocity_ned, kin.omega[6:], inflow)
+
+
 def thruster_inflow(loop: ClosedLoop, rotation, point_velocity) -> Float[Array, " m"]:
     """u_T (m,) [m/s]: each thruster's speed through the water along its axis, from its
     port's body-axes velocity (m, 3) and the uniform current."""
@@ -479,150 +674,114 @@ def thruster_local_derivative(
     return rates, (q_motor, d_thrust_int)
 
 
-def closed_loop_rhs(
-    t, state: ClosedLoopState, loop: ClosedLoop, part: str = "all", command=None, at_pose=None
-) -> tuple[ClosedLoopState, Signals]:
-    """(d state/dt, signals) of the closed loop at time t [s].
+# --- The right-hand side: its stages --------------------------------------------------
 
-    part (static): "all", or "explicit" = all but `closed_loop_stiff_field`.
-    command, at_pose: `dp_command(loop, t, state)` and `closed_loop_pose(loop, state.q)`
-        where the caller already has them (an IMEX stage computes them once for its
-        implicit solve and this evaluation).
-    """
-    plant, env, ctrl, crane = loop.plant, loop.env, loop.dp, loop.crane
-    mb, hydro = plant.multibody, plant.hydro
-    n = mb.n
-    kin = _kinematics(loop, state, momentum_rate=True, at_pose=at_pose)
-    q, omega = kin.q, kin.omega
 
-    cmd = dp_command(loop, t, state) if command is None else command
+class ThrusterOutput(eqx.Module):
+    """The thrusters' stage of one evaluation (`thruster_stage`); (m,) each but the
+    energy rate."""
+
+    thrust: Array  # T [N]
+    rates: tuple[Array, Array, Array]  # (ω̇_p, u̇_a, ż); zero in the explicit part
+    motor_torque: Array  # Q_m [N·m]
+    power: Array  # P = Q_m ω_p [W]
+    saturated: Array  # 1 where Q_m is at its limit
+    energy_rate: Array  # () Σ |P_i| [W] (smooth: Σ √(P_i² + 1))
+
+
+def thruster_stage(
+    loop: ClosedLoop, state: ClosedLoopState, kin: ports.Kinematics, thrust_cmd, explicit: bool
+) -> ThrusterOutput:
+    """Thrust, local loops, power and saturation of the thrusters at their port
+    velocities in `kin`, for commands T_c (m,) [N]; explicit (static): the local loops'
+    rates are the stiff part's (zero here)."""
+    ctrl = loop.dp
     tp = ctrl.thrusters
-    thrust, _ = thruster_forces(tp, state.shaft_speed, state.duct_speed, hydro.rho)
+    thrust, _ = thruster_forces(tp, state.shaft_speed, state.duct_speed, loop.plant.hydro.rho)
     u_t = thruster_inflow(loop, kin.rotation, kin.thrusters.velocity)
-    (d_shaft, d_duct), (q_motor, d_thrust_int) = thruster_local_derivative(
-        loop, state.shaft_speed, state.duct_speed, state.thrust_integral, cmd.thrust, u_t
+    (d_shaft, d_duct), (q_motor, d_integral) = thruster_local_derivative(
+        loop, state.shaft_speed, state.duct_speed, state.thrust_integral, thrust_cmd, u_t
     )
-    if part != "all":
-        # Each thruster's local loop is stiff (see `thruster_local_derivative`).
-        d_shaft, d_duct = jnp.zeros_like(d_shaft), jnp.zeros_like(d_duct)
-        d_thrust_int = jnp.zeros_like(d_thrust_int)
-    ref_out, obs_out, tau_c, thrust_cmd = cmd.reference, cmd.observer, cmd.tau, cmd.thrust
-    y = cmd.measurement
-    d_reference, d_dp, d_observer = cmd.d_reference, cmd.d_dp, cmd.d_observer
+    rates = (d_shaft, d_duct, d_integral)
+    if explicit:
+        rates = tuple(jnp.zeros_like(r) for r in rates)
     power = shaft_power(q_motor, state.shaft_speed)
     limit = torque_limit(state.shaft_speed, tp.p_max, ctrl.thrust_gains.q_max, smooth=ctrl.smooth)
     saturated = _smooth_flag(jnp.abs(q_motor) - 0.999 * limit, ctrl.smooth)
-
-    # The hull, the crane drives and the wire.
-    hull = hull_loads(hydro, env, t, q, omega, kin.rotation)
-    weights = ports.weights(mb, kin, hydro.g)
-    drives = jnp.zeros(n - 6)
-    d_crane = None
-    extra = {}
-    if isinstance(crane, CraneController):
-        drives, d_crane, crane_ref = crane_drive(crane, mb, kin, state.crane, hydro.g)
-        extra["crane_reference"] = crane_ref.x
-    elif isinstance(crane, JointHold):
-        gravity_joints = jnp.einsum("bin,bi->n", kin.cg[:, 0:3, 6:], weights)
-        drives = joint_hold_torque(crane, q, omega, gravity_joints)
-    wire_force, d_wire = jnp.zeros(3), None
-    feedforward = _feedforward(crane)
-    wire = stage_wire(loop, state)
-    d_winch = d_winch_control = None
-    if plant.wire is not None:
-        w, tip_pos, tip_vel = state.wire, kin.tip.position, kin.tip_velocity_ned
-        # The explicit part leaves the element forces (and so the tip force) to the stiff one.
-        d_pos, d_vel = wire_derivative(
-            wire,
-            w.pos,
-            w.vel,
-            tip_pos,
-            tip_vel,
-            env.current,
-            hydro.rho,
-            hydro.g,
-            part="all" if part == "all" else "nonstiff",
-            flow=water_motion(env.sea, t, w.pos) if wire.wave_kinematics else None,
-        )
-        d_wire = WireState(d_pos, d_vel)
-        tip_force, tensions = tip_loads(wire, w, tip_pos, tip_vel)
-        if part == "all":
-            wire_force = tip_force
-        extra.update(tip_position=tip_pos, tip_force=tip_force, tension=tensions)
-        if loop.winch is not None:
-            d_winch, d_winch_control, winch_signals = _winch_rates(
-                loop, state, wire, tip_pos, tip_vel, tensions[0]
-            )
-            extra.update(winch_signals)
-    if part != "all":
-        # The drives' rate feedback −K_d q̇_c is stiff (see `joint_damping`): the stiff part
-        # holds it, so the explicit part adds it back here.
-        drives = drives + joint_damping(crane, n - 6) * omega[6:]
-    if isinstance(crane, CraneController):
-        # What the drives deliver includes the load feed-forward of the measured tip load.
-        load = ports.tip_quasi_force(kin, extra["tip_force"])[6:] if plant.wire is not None else 0.0
-        extra["crane_torque"] = drives - feedforward * load
-
-    hull_wind, crane_wind = wind_loads(loop, t, kin)
-    forces = ports.Forces(
-        gravity=weights,
-        restoring=hull.restoring,
-        hydrodynamics=hull.hydrodynamics,
-        waves=hull.waves,
-        drift=hull.drift,
-        thrusters=tp.direction * thrust[:, None],
-        wire=wire_force,
-        wire_feedforward=jnp.asarray(feedforward, dtype=float),
-        drives=drives,
-        wind=hull_wind,
-        crane_wind=crane_wind,
-    )
-    quasi = ports.quasi_forces(kin, forces)
-    if env.wind is not None:
-        rows = jnp.array([0, 1, 5])
-        extra.update(
-            wind_speed=wind_speed(env.wind, t),
-            wind_force=(quasi.wind + quasi.crane_wind)[rows],
-        )
-    if cmd.feedforward is not None:
-        extra.update(wind_feedforward=cmd.feedforward, measured_wind=state.wind_filter)
-    d_state = ClosedLoopState(
-        q=beta(q) @ omega,
-        p=kin.momentum_rate + quasi.total(),
-        shaft_speed=d_shaft,
-        duct_speed=d_duct,
-        thrust_integral=d_thrust_int,
-        reference=d_reference,
-        dp_integral=d_dp,
-        observer=d_observer,
-        energy=jnp.sum(jnp.sqrt(power**2 + 1.0)) if ctrl.smooth else jnp.sum(jnp.abs(power)),
-        saturated_time=saturated,
-        crane=d_crane,
-        wire=d_wire,
-        winch=d_winch,
-        winch_control=d_winch_control,
-        wind_filter=cmd.d_wind_filter,
-    )
-    signals = Signals(
-        omega=omega,
-        eta_d=ref_out.x,
-        eta_d_dot=ref_out.dx,
-        eta_hat=obs_out.eta,
-        nu_hat=obs_out.nu,
-        measurement=y,
-        tau_command=tau_c,
-        thrust_command=thrust_cmd,
-        thrust=thrust,
-        motor_torque=q_motor,
-        power=power,
-        saturated=saturated,
-        quasi_forces=quasi,
-        **extra,
-    )
-    return d_state, signals
+    energy = jnp.sum(jnp.sqrt(power**2 + 1.0)) if ctrl.smooth else jnp.sum(jnp.abs(power))
+    return ThrusterOutput(thrust, rates, q_motor, power, saturated, energy)
 
 
-def _winch_rates(loop: ClosedLoop, state, wire, tip_pos, tip_vel, tension):
+class DriveOutput(eqx.Module):
+    """The crane drives' stage (`crane_drives`).
+
+    torque: (k,) on the joint port [N·m or N], rate feedback included.
+    derivative: d(`CraneState`)/dt of a `CraneController`, else None.
+    reference: a `CraneController`'s joint reference q_cd (k,) [rad], else None (and the
+        signals report no drive torque).
+    feedforward: the share of the tip load fed forward (`load_feedforward`).
+    """
+
+    torque: Float[Array, " k"]
+    derivative: CraneState | None
+    reference: Float[Array, " k"] | None
+    feedforward: Array | float
+
+
+@functools.singledispatch
+def crane_drives(crane, loop: ClosedLoop, state, kin: ports.Kinematics, weights) -> DriveOutput:
+    """The drives of `crane` (a `CraneController`: eq. 99 + 110, a `JointHold`, or None:
+    free joints) at the port step `kin`; weights: the bodies' weights (k + 1, 3) at their
+    CG ports [N] (`ports.weights`)."""
+    raise TypeError(_crane_type_error(crane))
+
+
+@crane_drives.register(CraneController)
+def _controlled_drives(crane: CraneController, loop, state, kin, weights):
+    mb, g = loop.plant.multibody, loop.plant.hydro.g
+    torque, derivative, reference = crane_drive(crane, mb, kin, state.crane, g)
+    return DriveOutput(torque, derivative, reference.x, crane.load_feedforward)
+
+
+@crane_drives.register(JointHold)
+def _held_drives(crane: JointHold, loop, state, kin, weights):
+    gravity_joints = jnp.einsum("bin,bi->n", kin.cg[:, 0:3, 6:], weights)
+    return DriveOutput(joint_hold_torque(crane, kin.q, kin.omega, gravity_joints), None, None, 0.0)
+
+
+@crane_drives.register(type(None))
+def _free_joints(crane, loop, state, kin, weights):
+    return DriveOutput(jnp.zeros(kin.n - 6), None, None, 0.0)
+
+
+class WinchOutput(eqx.Module):
+    """The winch's stage (`winch_stage`): its rates and signals (see `Signals`)."""
+
+    derivative: WinchState
+    control_derivative: WinchControlState
+    payout_reference: Array
+    tip_heave_rate: Array
+    drum_power: Array
+    line_force: Array
+
+
+class WireOutput(eqx.Module):
+    """The wire's stage (`wire_stage`).
+
+    derivative: the nodes' (ẋ, ẍ); the explicit part's without the element forces.
+    tip_position: (3,) NED [m]. tip_force: (3,) element 1 on the tip, NED [N] (the
+    explicit part reports it but leaves it to the stiff part). tension: (N_e,) [N].
+    winch: the winch's stage, or None.
+    """
+
+    derivative: WireState
+    tip_position: Float[Array, "3"]
+    tip_force: Float[Array, "3"]
+    tension: Float[Array, " e"]
+    winch: WinchOutput | None
+
+
+def winch_stage(loop: ClosedLoop, state, wire, tip_pos, tip_vel, tension) -> WinchOutput:
     """d(winch)/dt, d(winch control)/dt and the winch's signals.
 
     The compensator's tip heave rate is the tip's vertical velocity from the vessel's
@@ -645,30 +804,161 @@ def _winch_rates(loop: ClosedLoop, state, wire, tip_pos, tip_vel, tension):
         tip_heave_rate=heave_rate,
         smooth=winch.smooth,
     )
-    signals = dict(
+    return WinchOutput(
+        d_winch,
+        command.derivative,
         payout_reference=command.payout_reference,
         tip_heave_rate=heave_rate,
         drum_power=w.torque * w.drum_speed,
         line_force=force,
     )
-    return d_winch, command.derivative, signals
 
 
-def joint_damping(crane, k: int) -> Float[Array, " k"]:
-    """The crane drives' rate-feedback gains (k,) [N·m·s/rad]: K_d of a `CraneController`,
-    the damping of a `JointHold`, zero without drives.
+def wire_stage(
+    loop: ClosedLoop, t, state: ClosedLoopState, kin: ports.Kinematics, explicit: bool
+) -> WireOutput | None:
+    """The wire (and winch) on the tip port of `kin` at time t [s]; None without a wire.
+    explicit (static): leave the element forces to the stiff part (`stiff_terms`)."""
+    plant, env = loop.plant, loop.env
+    if plant.wire is None:
+        return None
+    wire = stage_wire(loop, state)
+    w, tip_pos, tip_vel = state.wire, kin.tip.position, kin.tip_velocity_ned
+    d_pos, d_vel = wire_derivative(
+        wire,
+        w.pos,
+        w.vel,
+        tip_pos,
+        tip_vel,
+        env.current,
+        plant.hydro.rho,
+        plant.hydro.g,
+        part="nonstiff" if explicit else "all",
+        flow=water_motion(env.sea, t, w.pos) if wire.wave_kinematics else None,
+    )
+    tip_force, tensions = tip_loads(wire, w, tip_pos, tip_vel)
+    winch = None
+    if loop.winch is not None:
+        winch = winch_stage(loop, state, wire, tip_pos, tip_vel, tensions[0])
+    return WireOutput(WireState(d_pos, d_vel), tip_pos, tip_force, tensions, winch)
 
-    Why it is singled out: the drives are tuned on the joints' vessel-fixed inertia, but a
-    joint on the floating vessel has a smaller effective inertia, so −K_d q̇_c puts a real
-    eigenvalue near −21 s⁻¹ on the reference crane, five times faster than anything else
-    of the explicit part. An explicit stage would be limited by it to steps of ≈ 0.15 s;
-    the IMEX solver takes it implicitly (`vesselsim.solver`).
+
+def loop_signals(
+    loop: ClosedLoop,
+    t,
+    state: ClosedLoopState,
+    kin: ports.Kinematics,
+    cmd: DPCommand,
+    thrusters: ThrusterOutput,
+    drive: DriveOutput,
+    wire: WireOutput | None,
+    forces: ports.Forces,
+    quasi: ports.QuasiForces,
+) -> Signals:
+    """The `Signals` of one evaluation from its stages' outputs."""
+    crane_torque = None
+    if drive.reference is not None:
+        # What the drives deliver includes the load feed-forward of the measured tip load.
+        load = 0.0 if wire is None else ports.tip_quasi_force(kin, wire.tip_force)[6:]
+        crane_torque = forces.drives - drive.feedforward * load
+    wind = {}
+    if loop.env.wind is not None:
+        rows = jnp.array([0, 1, 5])
+        wind.update(
+            wind_speed=wind_speed(loop.env.wind, t),
+            wind_force=(quasi.wind + quasi.crane_wind)[rows],
+        )
+    if cmd.feedforward is not None:
+        wind.update(wind_feedforward=cmd.feedforward, measured_wind=state.wind_filter)
+    winch = None if wire is None else wire.winch
+    return Signals(
+        omega=kin.omega,
+        eta_d=cmd.reference.x,
+        eta_d_dot=cmd.reference.dx,
+        eta_hat=cmd.observer.eta,
+        nu_hat=cmd.observer.nu,
+        measurement=cmd.measurement,
+        tau_command=cmd.tau,
+        thrust_command=cmd.thrust,
+        thrust=thrusters.thrust,
+        motor_torque=thrusters.motor_torque,
+        power=thrusters.power,
+        saturated=thrusters.saturated,
+        quasi_forces=quasi,
+        crane_reference=drive.reference,
+        crane_torque=crane_torque,
+        tip_position=None if wire is None else wire.tip_position,
+        tip_force=None if wire is None else wire.tip_force,
+        tension=None if wire is None else wire.tension,
+        payout_reference=None if winch is None else winch.payout_reference,
+        tip_heave_rate=None if winch is None else winch.tip_heave_rate,
+        drum_power=None if winch is None else winch.drum_power,
+        line_force=None if winch is None else winch.line_force,
+        **wind,
+    )
+
+
+# --- The right-hand side --------------------------------------------------------------
+
+
+def closed_loop_rhs(
+    t, state: ClosedLoopState, loop: ClosedLoop, part: str = "all", command=None, at_pose=None
+) -> tuple[ClosedLoopState, Signals]:
+    """(d state/dt, signals) of the closed loop at time t [s] (module docstring).
+
+    part (static): "all", or "explicit": the model without its stiff terms (`stiff_terms`).
+    command, at_pose: `dp_command(loop, t, state)` and `closed_loop_pose(loop, state.q)`
+        where the caller already has them (an IMEX stage computes them once for its
+        implicit solve and this evaluation).
     """
-    if isinstance(crane, CraneController):
-        return crane.gains.kd
-    if isinstance(crane, JointHold):
-        return crane.damping
-    return jnp.zeros(k)
+    if part not in ("all", "explicit"):
+        raise ValueError(f"part must be 'all' or 'explicit', got {part!r}")
+    explicit = part == "explicit"
+    plant = loop.plant
+    kin = loop_kinematics(loop, state, at_pose)
+    cmd = dp_command(loop, t, state) if command is None else command
+    thrusters = thruster_stage(loop, state, kin, cmd.thrust, explicit)
+    hull = hull_loads(plant.hydro, loop.env, t, kin.q, kin.omega, kin.rotation)
+    weights = ports.weights(plant.multibody, kin, plant.hydro.g)
+    drive = crane_drives(loop.crane, loop, state, kin, weights)
+    wire = wire_stage(loop, t, state, kin, explicit)
+    hull_wind, crane_wind = wind_loads(loop, t, kin)
+    forces = ports.Forces(
+        gravity=weights,
+        restoring=hull.restoring,
+        hydrodynamics=hull.hydrodynamics,
+        waves=hull.waves,
+        drift=hull.drift,
+        thrusters=loop.dp.thrusters.direction * thrusters.thrust[:, None],
+        # The wire's pull on the tip and the drives' rate feedback are stiff.
+        wire=jnp.zeros(3) if wire is None or explicit else wire.tip_force,
+        wire_feedforward=jnp.asarray(drive.feedforward, dtype=float),
+        drives=without_rate_feedback(loop.crane, drive.torque, kin.omega[6:])
+        if explicit
+        else drive.torque,
+        wind=hull_wind,
+        crane_wind=crane_wind,
+    )
+    quasi = ports.quasi_forces(kin, forces)
+    winch = None if wire is None else wire.winch
+    d_state = ClosedLoopState(
+        q=beta(kin.q) @ kin.omega,
+        p=kin.momentum_rate + quasi.total(),
+        shaft_speed=thrusters.rates[0],
+        duct_speed=thrusters.rates[1],
+        thrust_integral=thrusters.rates[2],
+        reference=cmd.d_reference,
+        dp_integral=cmd.d_dp,
+        observer=cmd.d_observer,
+        energy=thrusters.energy_rate,
+        saturated_time=thrusters.saturated,
+        crane=drive.derivative,
+        wire=None if wire is None else wire.derivative,
+        winch=None if winch is None else winch.derivative,
+        winch_control=None if winch is None else winch.control_derivative,
+        wind_filter=cmd.d_wind_filter,
+    )
+    return d_state, loop_signals(loop, t, state, kin, cmd, thrusters, drive, wire, forces, quasi)
 
 
 def closed_loop_vector_field(t, state, loop: ClosedLoop, part: str = "all"):
@@ -677,24 +967,24 @@ def closed_loop_vector_field(t, state, loop: ClosedLoop, part: str = "all"):
 
 
 def closed_loop_explicit_field(t, state, loop: ClosedLoop, command=None, at_pose=None):
-    """The non-stiff part: everything but `closed_loop_stiff_field` (command, at_pose: as
-    in `closed_loop_rhs`)."""
+    """The non-stiff part: the model without its stiff terms (`stiff_terms`; command,
+    at_pose: as in `closed_loop_rhs`)."""
     return closed_loop_rhs(t, state, loop, "explicit", command, at_pose)[0]
 
 
 def closed_loop_stiff_field(t, state, loop: ClosedLoop):
-    """The stiff part of the IMEX split, `closed_loop_rhs` minus its explicit part: the
-    wire element forces on the nodes (with ẋ = v) and on the crane tip (net of the drives'
-    load feed-forward), the drives' rate feedback −K_d q̇_c (`joint_damping`) and the
-    thrusters' shaft and duct-flow rates (`thruster_local_derivative`).
-
-    As a difference of two full evaluations it is the reference form of the split, for
+    """The stiff part of the IMEX split (`stiff_terms`) at the port step's velocities, its
+    port forces through the ports' Jᵀ (the tip's joint rows net of the drives' load
+    feed-forward): with `closed_loop_explicit_field`, the whole field. The split for
     diffrax's own IMEX solvers; `vesselsim.solver.WireIMEX` evaluates the same terms
-    through their ports.
-    """
-    full = closed_loop_rhs(t, state, loop)[0]
-    explicit = closed_loop_rhs(t, state, loop, "explicit")[0]
-    return jax.tree_util.tree_map(jnp.subtract, full, explicit)
+    through its stage's port maps."""
+    kin = loop_kinematics(loop, state, momentum_rate=False)
+    thrust_cmd = dp_command(loop, t, state).thrust
+    terms = stiff_terms(stage_loop(loop, state), state, stiff_ports(loop, kin), thrust_cmd)
+    tau = jnp.concatenate([jnp.zeros(6), terms.drive_torque])
+    if terms.tip_force is not None:
+        tau = tau + ports.tip_quasi_force(kin, terms.tip_force, load_feedforward(loop.crane))
+    return stiff_state_rates(state, terms, tau)
 
 
 # --- Statics and the initial state --------------------------------------------------

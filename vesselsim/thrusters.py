@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _validation as check
+from . import validation as check
 from .constants import RHO_WATER
 
 # Below |V| = 1e-12 m/s the inflow angle is undefined; the forces there are < 1e-20 N.

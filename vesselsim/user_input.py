@@ -4,7 +4,8 @@
 Every command checks its arguments here, up front, before a model is built or a solve
 compiled: numbers finite and in range (`number`, `integer`, `seed`), paths readable or
 writable (`input_file`, `output_file`, `output_folder`). A failed check is a `ValueError`
-that names the argument, its allowed range and unit, and the value given.
+that names the argument, its allowed range and unit, and the value given. The options
+several commands share, and their one table of ranges, are `vesselsim.options`'.
 
 `run_command` turns every expected failure into one line on stderr and an exit code:
 
@@ -45,7 +46,8 @@ def _text(x) -> str:
     return str(x) if isinstance(x, int) else f"{x:g}"
 
 
-def _range_text(low, high, low_open, high_open, unit) -> str:
+def range_text(low, high, low_open=False, high_open=False, unit="") -> str:
+    """A range as the messages and --help state it: "in [0, 30] m", "> 0 s", "finite"."""
     unit = f" {unit}" if unit else ""
     if low is not None and high is not None:
         left, right = "(" if low_open else "[", ")" if high_open else "]"
@@ -81,7 +83,7 @@ def number(
     if inside and high is not None:
         inside = x < high if high_open else x <= high
     if not inside:
-        want = _range_text(low, high, low_open, high_open, unit)
+        want = range_text(low, high, low_open, high_open, unit)
         raise ValueError(
             f"{name} must be {'finite and ' if want != 'finite' else ''}{want}, got {value!r}"
         )
@@ -101,7 +103,7 @@ def integer(name: str, value, *, low: int | None = None, high: int | None = None
         raise ValueError(f"{name} must be an integer, got {value!r}")
     if (low is not None and value < low) or (high is not None and value > high):
         raise ValueError(
-            f"{name} must be an integer {_range_text(low, high, False, False, '')}, got {value}"
+            f"{name} must be an integer {range_text(low, high, False, False, '')}, got {value}"
         )
     return value
 
@@ -208,9 +210,12 @@ def partial_output(path: pathlib.Path):
             _PARTIAL.discard(path)
 
 
-def write_file_atomically(path: pathlib.Path, text: str) -> pathlib.Path:
-    """Write `text` to `path` through a temporary file beside it and one rename, so that
-    an interrupted or failed write never leaves a partial file at `path`."""
+@contextlib.contextmanager
+def written_atomically(path):
+    """A temporary path beside `path` to write to, renamed to `path` when the block ends and
+    removed if it fails or the process is interrupted (`partial_output`), so that `path` is
+    never a partial file; for outputs that a library writes to a path (a figure, a NetCDF
+    file). The folder is made if need be; yields the temporary path."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
@@ -220,9 +225,15 @@ def write_file_atomically(path: pathlib.Path, text: str) -> pathlib.Path:
     os.umask(umask)
     os.chmod(tmp, 0o666 & ~umask)
     with partial_output(pathlib.Path(tmp)) as tmp_path:
-        tmp_path.write_text(text)
+        yield tmp_path
         os.replace(tmp_path, path)
-    return path
+
+
+def write_file_atomically(path: pathlib.Path, text: str) -> pathlib.Path:
+    """Write `text` (UTF-8) to `path` whole or not at all (`written_atomically`)."""
+    with written_atomically(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return pathlib.Path(path)
 
 
 def _watch_interrupts(prog: str) -> bool:

@@ -47,7 +47,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from . import _validation as check
+from . import validation as check
 from .constants import GRAVITY, RHO_WATER
 from .control.saturation import saturate
 from .control.winch import PayoutPlan, WinchCommand, WinchControlState, WinchGains, winch_control
@@ -55,7 +55,7 @@ from .wire import (
     SLACK_WIDTH,
     SURFACE_WIDTH,
     WireParams,
-    _elements,
+    element_states,
     node_mass_rates,
     node_properties,
 )
@@ -161,7 +161,7 @@ def payout_force(
     `attached`. Hanging at rest it is the wet weight of the payload and the wire out."""
     n = wire.n_elements
     smooth = wire.smooth
-    _, delta, _, tension = _elements(wire, pos, vel, tip_pos, tip_vel, None)
+    _, delta, _, tension = element_states(wire, pos, vel, tip_pos, tip_vel, None)
     spring = _elastic_tension(wire, delta, smooth)
     # ½ k δ² / l, from k ∝ 1/l (the smooth law's spring energy taken as T²/(2k)).
     stretch = jnp.sum(tension) / n + jnp.sum(spring**2) / (2.0 * wire.element_stiffness) / (
@@ -182,7 +182,7 @@ def wire_potential(
 ) -> Float[Array, ""]:
     """V [J] of the module docstring: spring (exact law), weight, buoyancy (through S) and
     the drum's wire at the tip; scaled by `attached`."""
-    _, delta, _, _ = _elements(wire, pos, jnp.zeros_like(pos), tip_pos, jnp.zeros(3), False)
+    _, delta, _, _ = element_states(wire, pos, jnp.zeros_like(pos), tip_pos, jnp.zeros(3), False)
     spring = 0.5 * wire.element_stiffness * jnp.sum(jnp.maximum(delta, 0.0) ** 2)
     ell, dry_mass, volume, _, _ = node_properties(wire, pos, rho)
     z = pos[:, 2]

@@ -33,9 +33,9 @@ from .winch import (
 from .wire import (
     WireParams,
     WireState,
-    _external_forces,
     dissipation_rate,
     element_tensions,
+    external_node_forces,
     hanging_initial_state,
     node_properties,
     wire_derivative,
@@ -100,9 +100,9 @@ def bench_signals(bench: Bench, t, state: BenchState):
 
 
 def _drag_force(wire: WireParams, pos, vel, tip_pos, rho, g):
-    # The drag of `_external_forces`: its total less the weight and buoyancy.
+    # The drag of `external_node_forces`: its total less the weight and buoyancy.
     _, dry_mass, volume, wet, _ = node_properties(wire, pos, rho)
-    total = _external_forces(wire, pos, vel, tip_pos, jnp.zeros(3), rho, g)
+    total = external_node_forces(wire, pos, vel, tip_pos, jnp.zeros(3), rho, g)
     return total.at[:, 2].add(-g * (dry_mass - wet * rho * volume))
 
 

@@ -58,7 +58,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _validation as check
+from . import validation as check
 from .constants import GRAVITY, RHO_WATER
 from .kinematics import safe_norm
 
@@ -224,8 +224,10 @@ def _tension(params: WireParams, delta, delta_dot, smooth: bool):
     return jnp.where(delta > 0.0, k * delta + c * delta_dot, 0.0)
 
 
-def _elements(params: WireParams, pos, vel, top_pos, top_vel, smooth: bool | None):
-    """Element unit vectors (N_e, 3), elongations, elongation rates and tensions (N_e,)."""
+def element_states(params: WireParams, pos, vel, top_pos, top_vel, smooth: bool | None):
+    """Element unit vectors (N_e, 3), elongations [m], elongation rates [m/s] and tensions
+    (N_e,) [N] of the wire with nodes `pos`, `vel` (N_e, 3) below the top `top_pos`,
+    `top_vel` (3,), NED; smooth: the slack law's smooth variant (None: the wire's own)."""
     smooth = params.smooth if smooth is None else smooth
     nodes = jnp.concatenate([top_pos[None, :], pos], axis=0)
     nvel = jnp.concatenate([top_vel[None, :], vel], axis=0)
@@ -248,7 +250,7 @@ def element_pull(
 ) -> Float[Array, "3"]:
     """T u [N] of one element with end-to-end vector d = x_i − x_(i−1) [m] and relative
     velocity dv = ẋ_i − ẋ_(i−1) [m/s], NED: the pull on node i−1 (−T u on node i), not
-    scaled by `attached`. The per-element law of `_elements`, for structured Jacobians:
+    scaled by `attached`. The per-element law of `element_states`, for structured Jacobians:
     the element forces of the chain depend on (d, dv) of their element alone."""
     smooth = params.smooth if smooth is None else smooth
     length, u = _unit(d[None, :])
@@ -264,7 +266,7 @@ def elastic_loads(
     force of element 1 on the tip F (3,) [N] and the node inertias m (N_e,) [kg] (dry and
     wet added mass), from one pass over the elements; NED; scaled by `attached`. The stiff
     part of the wire on the tip port (`wire_derivative(part="stiff")` and `top_force`)."""
-    u, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, None)
+    u, _, _, tension = element_states(params, pos, vel, top_pos, top_vel, None)
     pull = tension[:, None] * u
     force = -pull + jnp.concatenate([pull[1:], jnp.zeros((1, 3))], axis=0)
     mass = node_properties(params, pos, rho)[4]
@@ -281,7 +283,7 @@ def element_tensions(
     smooth: bool | None = None,
 ) -> Float[Array, " n"]:
     """Tension T_i [N] of elements 1..N_e (element 1 at the crane tip), scaled by `attached`."""
-    _, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, smooth)
+    _, _, _, tension = element_states(params, pos, vel, top_pos, top_vel, smooth)
     return params.attached * tension
 
 
@@ -298,7 +300,7 @@ def top_force(
 
     For a hanging load this points down (+z). It is what the tip port applies to the crane.
     """
-    u, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, smooth)
+    u, _, _, tension = element_states(params, pos, vel, top_pos, top_vel, smooth)
     return params.attached * tension[0] * u[0]
 
 
@@ -372,7 +374,7 @@ def wire_derivative(
     if part in ("all", "stiff"):
         force = force + _elastic_forces(params, pos, vel, top_pos, top_vel, smooth)
     if part in ("all", "nonstiff"):
-        force = force + _external_forces(params, pos, vel, top_pos, current, rho, g, flow)
+        force = force + external_node_forces(params, pos, vel, top_pos, current, rho, g, flow)
         if params.length_rate is not None:
             rate = node_mass_rates(params, pos, rho) * params.length_rate
             force = force - rate[:, None] * vel
@@ -382,12 +384,15 @@ def wire_derivative(
 
 
 def _elastic_forces(params, pos, vel, top_pos, top_vel, smooth):
-    u, _, _, tension = _elements(params, pos, vel, top_pos, top_vel, smooth)
+    u, _, _, tension = element_states(params, pos, vel, top_pos, top_vel, smooth)
     pull = tension[:, None] * u  # element i on node i−1; −pull on node i
     return -pull + jnp.concatenate([pull[1:], jnp.zeros((1, 3))], axis=0)
 
 
-def _external_forces(params, pos, vel, top_pos, current, rho, g, flow=None):
+def external_node_forces(params, pos, vel, top_pos, current, rho, g, flow=None):
+    """The forces on the nodes (N_e, 3) [N], NED, other than the elements' tensions:
+    weight, buoyancy and the Morison drag of the node's wire and payload in the
+    `current` (3,) [m/s] (and the waves' `flow`, a function of position, if given)."""
     ell, dry_mass, volume, wet, _ = node_properties(params, pos, rho)
     nodes = jnp.concatenate([top_pos[None, :], pos], axis=0)
     # Local wire direction: central difference inside, the last element at the end node.
@@ -436,7 +441,7 @@ def wire_energy(
     is the conserved quantity of `wire_derivative` only while every node is in air.
     """
     _, dry_mass, _, _, _ = node_properties(params, pos, 0.0)
-    _, delta, _, _ = _elements(params, pos, vel, top_pos, jnp.zeros(3), False)
+    _, delta, _, _ = element_states(params, pos, vel, top_pos, jnp.zeros(3), False)
     kinetic = 0.5 * jnp.sum(dry_mass * jnp.sum(vel * vel, axis=-1))
     elastic = 0.5 * params.element_stiffness * jnp.sum(jnp.maximum(delta, 0.0) ** 2)
     potential = -g * jnp.sum(dry_mass * pos[:, 2])
@@ -451,7 +456,7 @@ def dissipation_rate(
     top_vel: Float[Array, "3"],
 ) -> Float[Array, ""]:
     """Power [W] dissipated by the element damping, Σ c_w δ̇² H(δ) >= 0 (exact law)."""
-    _, delta, delta_dot, _ = _elements(params, pos, vel, top_pos, top_vel, False)
+    _, delta, delta_dot, _ = element_states(params, pos, vel, top_pos, top_vel, False)
     power = jnp.where(delta > 0.0, params.element_damping * delta_dot**2, 0.0)
     return params.attached * jnp.sum(power)
 
@@ -569,7 +574,7 @@ def tip_loads(
     """(F, T): the force of element 1 on the tip [N] (3,), NED, and every element's tension
     T_1..T_N_e [N] (N_e,), from one pass over the elements (`top_force`,
     `element_tensions`). tip_pos, tip_vel: the tip port (node 0), NED [m, m/s]."""
-    u, _, _, tension = _elements(params, state.pos, state.vel, tip_pos, tip_vel, None)
+    u, _, _, tension = element_states(params, state.pos, state.vel, tip_pos, tip_vel, None)
     tension = params.attached * tension
     return tension[0] * u[0], tension
 

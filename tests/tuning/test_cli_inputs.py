@@ -8,6 +8,8 @@ test if they are reached, so a check that comes too late shows up as an Assertio
 
 import json
 import pathlib
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -17,6 +19,7 @@ from tuning import cluster, identify, monte_carlo, scenarios, tune_crane, tune_d
 from tuning.members import StudyConfig
 from tuning.study_store import MemberStore
 from tuning.tune_dp import TuningResult
+from vesselsim import cli
 from vesselsim.control.design import (
     default_crane_design,
     default_design,
@@ -24,6 +27,8 @@ from vesselsim.control.design import (
     save_crane_gains,
     save_gains,
 )
+from vesselsim.reference import reference_scenario
+from vesselsim.studies.common import wetted_surface
 from vesselsim.user_input import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SOLVE, run_command
 
 MODULES = {
@@ -100,7 +105,7 @@ class Paths:
         self.binary.write_bytes(b"\xff\xfe\x00\x81")
         self.study = root / "study"  # a Monte Carlo study of one sea state
         MemberStore(self.study).start(
-            monte_carlo.sea_grid((0,), (1.0,), (8.0,), (0.0,)), StudyConfig()
+            monte_carlo.sea_grid((0,), (1.0,), (8.0,), (0.0,)), StudyConfig(reference_scenario())
         )
 
     def gains(self, name, **changes):
@@ -295,14 +300,21 @@ class _Shown:
     crane_gains = gains
 
 
+@pytest.mark.parametrize("via", ["module", "vesselsim"])
 @pytest.mark.parametrize("prog, argv, named", CASES, ids=[_case_id(c) for c in CASES])
 def test_a_bad_command_line_is_one_line_and_exit_2(
-    prog, argv, named, tmp_path, capsys, nothing_built
+    prog, argv, named, via, tmp_path, capsys, nothing_built
 ):
+    """Each case as the module's command line (`python -m tuning.X`) and as `vesselsim X`:
+    the same parser and the same checks."""
     paths = Paths(tmp_path)
     args = argv(paths)
     tick = time.perf_counter()
-    code = run_command(prog, MODULES[prog].main, args)
+    if via == "vesselsim":
+        args, prog = [prog.replace("_", "-"), *args], "vesselsim"
+        code = run_command(prog, cli.main, args)
+    else:
+        code = run_command(prog, MODULES[prog].main, args)
     took = time.perf_counter() - tick
     out, err = capsys.readouterr()
     assert code == EXIT_INPUT, err
@@ -334,7 +346,7 @@ def _fake_tuning(monkeypatch, seen, history=True):
         rows = [{"step": 0, "cost": 1.0, "terms": {}, "wall_s": 0.0}] if history else []
         return TuningResult(default_design(), default_design(), rows, [])
 
-    def evaluate(designs, *args, **kwargs):
+    def evaluate(scenario, designs, *args, **kwargs):
         seen["evaluate"] = (args, kwargs)
         terms = {"energy": 1.0, "position": 1.0, "heading": 1.0, "thrust_rate": 1.0}
         return {name: {"cost": 1.0, "terms": terms, "per_member": [1.0]} for name in designs}
@@ -352,7 +364,7 @@ def test_a_good_tune_dp_run_writes_the_gains_file_whole(tmp_path, monkeypatch, c
     load_gains(out, tune_dp.TP)  # a whole file, readable
     assert sorted(p.name for p in out.parent.iterdir()) == ["dp.json"]
     args, kwargs = seen["tune"]
-    assert args[2] == 300.0 and args[3] == 3 and kwargs["dt"] == tune_dp.DEFAULT_DT
+    assert args[3] == 300.0 and args[4] == 3 and kwargs["dt"] == tune_dp.DEFAULT_DT
     # --dt given is used; robust mode defaults to the loaded step.
     assert run_command("tune_dp", tune_dp.main, ["--out", str(out), "--dt", "0.03"]) == 0
     assert seen["tune"][1]["dt"] == 0.03
@@ -373,7 +385,7 @@ def test_the_tuners_take_their_members_to_the_cluster_of_workers(
         design = default_design() if prog == "tune_dp" else default_crane_design()
         return TuningResult(design, design, rows, [])
 
-    def evaluate(designs, *args, **kwargs):
+    def evaluate(scenario, designs, *args, **kwargs):
         terms = {
             "energy": 1.0,
             "position": 1.0,
@@ -455,7 +467,7 @@ def test_an_interrupt_is_exit_130_and_a_bug_keeps_its_traceback(tmp_path, monkey
 
 def _fake_study(client, grid, config, store=None, resume=False, **_):
     """run_study at once: every member inside the limits, stored as a real study's."""
-    assert config.wetted in ("bottom", "hull")
+    assert wetted_surface(config.scenario.model) in ("bottom", "hull")
     n = len(grid["seed"])
     if not resume:
         store.start(grid, config)
@@ -543,3 +555,73 @@ def test_tune_dp_evaluate_reads_the_files_first_and_uses_dt(tmp_path, monkeypatc
     args, kwargs = seen["evaluate"]
     assert args[1] == [0] and kwargs["dt"] == 0.01  # only held-out seeds: 0 may repeat --seeds
     assert str(good) in capsys.readouterr().out
+
+
+# --- The commands of `vesselsim` -------------------------------------------------------------
+
+
+def test_python_dash_m_stays_an_alias_of_the_vesselsim_command():
+    """`python -m tuning.monte_carlo` and `vesselsim monte-carlo` refuse the same bad
+    option with the same one line (each under its own name), exit 2."""
+    runs = {
+        "monte_carlo": [sys.executable, "-m", "tuning.monte_carlo", "--hs", "-1"],
+        "vesselsim": [sys.executable, "-m", "vesselsim", "monte-carlo", "--hs", "-1"],
+    }
+    lines = {}
+    for prog, argv in runs.items():
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+        assert done.returncode == EXIT_INPUT, done.stderr
+        assert done.stderr.count("\n") == 1, done.stderr
+        lines[prog] = done.stderr.strip()
+    message = "error: --hs must be finite and in [0, 30] m, got -1.0"
+    assert lines == {prog: f"{prog}: {message}" for prog in runs}
+
+
+def test_the_parsers_numbers_are_the_modules():
+    """tuning.commands repeats a few of the modules' numbers so that --help imports no
+    model; they must agree."""
+    from tuning import commands, cost, members, scenarios, slurm, tune_ahc
+
+    assert commands.MODES == tuple(scenarios.MODES) and commands.CASES == scenarios.CASES
+    assert commands.TUNE_DP == {
+        "dt_max": tune_dp.DT_MAX,
+        "max_fixed_steps": tune_dp.MAX_FIXED_STEPS,
+        "loaded_dt": tune_dp.LOADED_DT,
+        "default_dt": cost.DEFAULT_DT,
+    }
+    assert commands.TUNE_CRANE == {
+        "horizon": tune_crane.DEFAULT_HORIZON,
+        "default_dt": tune_crane.DEFAULT_DT,
+        "dt_max": tune_crane.DT_MAX,
+        "max_fixed_steps": tune_crane.MAX_FIXED_STEPS,
+    }
+    assert commands.TUNE_AHC == {
+        "horizon": tune_ahc.DEFAULT_HORIZON,
+        "settle": tune_ahc.DEFAULT_SETTLE,
+        "min_window": tune_ahc.MIN_WINDOW,
+        "default_dt": tune_ahc.DEFAULT_DT,
+        "dt_max": tune_ahc.DT_MAX,
+        "max_fixed_steps": tune_ahc.MAX_FIXED_STEPS,
+        "power_weight": tune_ahc.AHCWeights().power,
+        "power_weight_max": tune_ahc.POWER_WEIGHT_MAX,
+    }
+    assert commands.IDENTIFY == {
+        "columns": identify.COLUMNS,
+        "groups": identify.GROUPS,
+        "duration": identify.DURATION_RANGE,
+    }
+    assert commands.MONTE_CARLO == {
+        "chunk": monte_carlo.CHUNK,
+        "chunk_max": monte_carlo.CHUNK_MAX,
+        "roll_limit_max": monte_carlo.ROLL_LIMIT_MAX,
+        "tension_limit_max": monte_carlo.TENSION_LIMIT_MAX,
+        "footprint_limit_max": monte_carlo.FOOTPRINT_LIMIT_MAX,
+        "depth_max": monte_carlo.DEPTH_MAX,
+        "scenarios": members.SCENARIOS,
+    }
+    assert slurm.build_parser().parse_args([]).walltime == slurm.WALLTIME
+    # The Monte Carlo's --wetted offers the reference model's surfaces.
+    from vesselsim.reference import WETTED
+
+    wetted = next(a for a in monte_carlo.build_parser()._actions if a.dest == "wetted")
+    assert tuple(wetted.choices) == WETTED

@@ -35,11 +35,11 @@ def test_without_counters_the_first_cpus_are_taken():
 
 
 def test_the_live_counters_name_every_cpu_the_process_may_use():
-    from tuning.cluster import _proc_stat, available_cpus
+    from tuning.cluster import available_cpus, proc_stat
 
-    text = _proc_stat()
+    text = proc_stat()
     if text is None:
         pytest.skip("no /proc/stat here")
-    fractions = busy_fractions(text, _proc_stat())
+    fractions = busy_fractions(text, proc_stat())
     assert set(available_cpus()) <= set(fractions)
     assert all(0.0 <= f <= 1.0 for f in fractions.values())

@@ -3,7 +3,9 @@
 import jax.numpy as jnp
 import pytest
 
-from tuning.tune_dp import descend, tune
+from tuning.descent import descend
+from tuning.tune_dp import tune
+from vesselsim.reference import reference_scenario
 
 
 def _quadratic(limit=None):
@@ -37,8 +39,8 @@ def test_a_diverging_step_is_reported_and_the_last_good_gains_kept(capsys):
 
 def test_bad_tuning_arguments():
     with pytest.raises(ValueError, match="mode must be one of"):
-        tune(mode="loaded")
+        tune(reference_scenario(), mode="loaded")
     with pytest.raises(ValueError, match="iterations must be an integer >= 1"):
-        tune(iterations=0)
+        tune(reference_scenario(), iterations=0)
     with pytest.raises(ValueError, match="learning_rate must be > 0"):
-        tune(learning_rate=-1.0)
+        tune(reference_scenario(), learning_rate=-1.0)

@@ -75,12 +75,13 @@ def test_the_dp_members_on_workers_add_up_to_the_batch_cost_here(clients):
     from tuning.scenarios import make_batch
     from tuning.tune_dp import TP, dp_members
     from vesselsim.control.design import default_design
+    from vesselsim.reference import reference_scenario
 
+    scenario = reference_scenario()
     theta = to_params(default_design(), TP)
-    (cost, aux), grad = MemberGradients(clients[1], dp_members("unloaded", (0, 1), 20.0, 0.05))(
-        theta
-    )
-    batch = make_batch(("unloaded",), (0, 1), 20.0)
+    members = dp_members(scenario, "unloaded", (0, 1), 20.0, 0.05)
+    (cost, aux), grad = MemberGradients(clients[1], members)(theta)
+    batch = make_batch(scenario, ("unloaded",), (0, 1), 20.0)
     here, here_grad = jax.value_and_grad(
         lambda th: batch_cost(from_params(th, TP), batch, dt=0.05)[0]
     )(theta)

@@ -87,11 +87,13 @@ def test_an_identified_tip_load_maps_back_onto_the_payload():
     tip load grows one-for-one with the dry mass of a submerged payload)."""
     import vesselsim as vs
     from tuning.identify import identified_payload, truth_parameters
+    from vesselsim.reference import reference_scenario
 
-    truth = truth_parameters()
-    payload = identified_payload(truth)
+    scenario = reference_scenario()
+    truth = truth_parameters(scenario)
+    payload = identified_payload(scenario, truth)
     np.testing.assert_allclose(float(payload.mass), 100e3, rtol=1e-9)
-    lighter = identified_payload({"payload": truth["payload"] - 40e3})
+    lighter = identified_payload(scenario, {"payload": truth["payload"] - 40e3})
     np.testing.assert_allclose(float(lighter.mass), 60e3, rtol=1e-6)
     np.testing.assert_allclose(float(lighter.volume), 100e3 / vs.STEEL_DENSITY, rtol=1e-12)
     assert isinstance(lighter, vs.PayloadParams)

@@ -34,8 +34,10 @@ from tuning.identify import (
     simulate_experiment,
     truth_parameters,
 )
+from vesselsim.reference import reference_scenario
 from vesselsim.user_input import EXIT_INPUT, run_command
 
+SCENARIO = reference_scenario()  # the paper's vessel, load and current
 GROUPS = ("damping",)  # three parameters: a cheap Jacobian, and identifiable in 60 s
 SAMPLES = 61  # in each experiment
 
@@ -56,9 +58,11 @@ def warm_workers(client, fixed):
     waiting: the futures, gathered before the blocks are compared."""
     t = np.arange(SAMPLES, dtype=float)
     placeholder = Measurements(t, np.zeros((SAMPLES, 4)), np.zeros((SAMPLES, 3)))
-    x = parameter_vector(truth_parameters(), GROUPS)
+    x = parameter_vector(truth_parameters(SCENARIO), GROUPS)
     return [
-        client.submit(experiment_block, x, GROUPS, fixed, placeholder, workers=[w], pure=False)
+        client.submit(
+            experiment_block, SCENARIO, x, GROUPS, fixed, placeholder, workers=[w], pure=False
+        )
         for w in _worker_addresses(client)
     ]
 
@@ -67,8 +71,8 @@ def warm_workers(client, fixed):
 def experiments():
     """60 s sampled every second and 120 s every 2 s, with different noise."""
     pair = (
-        simulate_experiment(60.0, sample=1.0, seed=1),
-        simulate_experiment(120.0, sample=2.0, seed=2),
+        simulate_experiment(SCENARIO, 60.0, sample=1.0, seed=1),
+        simulate_experiment(SCENARIO, 120.0, sample=2.0, seed=2),
     )
     assert [d.t.shape[0] for d in pair] == [SAMPLES, SAMPLES]
     return pair
@@ -76,13 +80,13 @@ def experiments():
 
 @pytest.fixture(scope="module")
 def fixed():
-    return fixed_parameters(GROUPS)
+    return fixed_parameters(SCENARIO, GROUPS)
 
 
 @pytest.fixture(scope="module")
 def x0():
     """The fit's parameter vector with the damping 20 % low: residuals well above noise."""
-    return parameter_vector({"damping": truth_parameters()["damping"] * 0.8}, GROUPS)
+    return parameter_vector({"damping": truth_parameters(SCENARIO)["damping"] * 0.8}, GROUPS)
 
 
 @functools.cache
@@ -92,7 +96,8 @@ def _own_program(fixed):
     as arguments so that both experiments share the compile."""
 
     def residuals(x, t, outputs, inputs):
-        r = experiment_residuals(x, GROUPS, fixed, Measurements(t, outputs, inputs), FIT_DT)
+        data = Measurements(t, outputs, inputs)
+        r = experiment_residuals(SCENARIO, x, GROUPS, fixed, data, FIT_DT)
         return r, r
 
     return jax.jit(jax.jacfwd(residuals, has_aux=True))
@@ -112,12 +117,12 @@ def blocks(client, warm_workers, experiments, fixed, x0):
     before = client.run(_blocks_computed)
     first = _worker_addresses(client)[0]
     pinned = [
-        client.submit(experiment_block, x0, GROUPS, fixed, d, workers=[first], pure=False)
+        client.submit(experiment_block, SCENARIO, x0, GROUPS, fixed, d, workers=[first], pure=False)
         for d in experiments
     ]
     one = client.gather(pinned)
     between = client.run(_blocks_computed)
-    two = distributed_blocks(client, x0, GROUPS, fixed, experiments)
+    two = distributed_blocks(client, SCENARIO, x0, GROUPS, fixed, experiments)
     after = client.run(_blocks_computed)
     ran = {w: (between[w] - before[w], after[w] - between[w]) for w in before}
     return types.SimpleNamespace(reference=reference, one=one, two=two, ran=ran)
@@ -125,7 +130,7 @@ def blocks(client, warm_workers, experiments, fixed, x0):
 
 def _blocks_computed() -> int:
     """On a worker: the calls of its compiled block programs so far."""
-    info = idf._block_program.cache_info()
+    info = idf.block_program.cache_info()
     return info.hits + info.misses
 
 
@@ -174,7 +179,7 @@ def test_the_distributed_jacobian_is_the_derivative_of_the_residuals(
     """Through `jax.pure_callback` and the custom JVP, as Levenberg–Marquardt sees them:
     the JVP of a weighted sum of the residuals (J @ e_i from the workers) against central
     differences of the workers' residuals, in every damping parameter (log scale)."""
-    evaluate = residuals_and_jacobian(GROUPS, fixed, experiments, client=client)
+    evaluate = residuals_and_jacobian(SCENARIO, GROUPS, fixed, experiments, client=client)
     n = sum(4 * d.t.shape[0] for d in experiments)
     weights = jnp.asarray(np.random.default_rng(0).normal(size=n))
     cost = lambda x: weights @ evaluate(x)[0]
@@ -185,9 +190,9 @@ def test_the_distributed_jacobian_is_the_derivative_of_the_residuals(
 def test_a_fit_of_two_experiments_on_the_cluster_finds_the_damping(client, experiments):
     """From 30 % low (identify's default start), the data being the truth plus noise of
     the fit's own σ: each estimate within three of its standard errors of the truth."""
-    fit = idf.identify(experiments, GROUPS, client=client, max_steps=30, progress=False)
+    fit = idf.identify(SCENARIO, experiments, GROUPS, client=client, max_steps=30, progress=False)
     assert fit.success
-    truth = np.asarray(truth_parameters()["damping"])
+    truth = np.asarray(truth_parameters(SCENARIO)["damping"])
     z = (fit.estimate - truth) / fit.std_error
     assert np.all(np.abs(z) < 3.0), z
     assert fit.dof == 2 * 4 * SAMPLES - 3
@@ -204,9 +209,9 @@ def _synthetic(n: int, sample: float) -> Measurements:
 
 def test_a_bad_experiment_in_the_sequence_is_named_before_any_solve():
     with pytest.raises(ValueError, match=r"experiment 1: t_s must be 1-D with at least 50"):
-        idf.identify([_synthetic(120, 1.0), _synthetic(10, 1.0)], GROUPS)
+        idf.identify(SCENARIO, [_synthetic(120, 1.0), _synthetic(10, 1.0)], GROUPS)
     with pytest.raises(ValueError, match="no experiments"):
-        idf.identify([], GROUPS)
+        idf.identify(SCENARIO, [], GROUPS)
 
 
 # --- The command line -----------------------------------------------------------------
@@ -228,7 +233,7 @@ def seen(monkeypatch):
     """identify replaced by a fake that records its arguments and returns at once."""
     calls = {}
 
-    def fake(data, groups, **kwargs):
+    def fake(scenario, data, groups, **kwargs):
         calls["data"], calls["groups"], calls["kwargs"] = data, groups, kwargs
         return _fake_fit(groups)
 

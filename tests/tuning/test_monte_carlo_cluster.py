@@ -19,9 +19,12 @@ from tuning.cluster import cluster_client, worker_count
 from tuning.members import STATS, StudyConfig, solve_members
 from tuning.monte_carlo import run_study, sea_grid, write_results
 from tuning.study_store import MemberStore
+from vesselsim.reference import reference_scenario
+from vesselsim.scenario import Lowering, Solver
 
 # The notebook 04's study: its compiled solve is then shared through the cache.
-CONFIG = StudyConfig(horizon=30.0, settle=10.0)
+SCENARIO = reference_scenario(manoeuvre=False, solver=Solver(1e-4, 1e-4, 0.5))
+CONFIG = StudyConfig(SCENARIO, horizon=30.0, settle=10.0)
 GRID = sea_grid(seeds=(0, 1, 2), hs=(1.0, 2.0), tp=(8.0,), relative_deg=(0.0, 90.0))
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
@@ -154,7 +157,7 @@ def test_a_resume_of_another_grid_is_refused(tmp_path):
     with pytest.raises(ValueError, match="differs in hs"):
         store.check_resumable("--resume", other, CONFIG)
     with pytest.raises(ValueError, match="differs in horizon"):
-        store.check_resumable("--resume", GRID, StudyConfig(horizon=31.0, settle=10.0))
+        store.check_resumable("--resume", GRID, StudyConfig(SCENARIO, horizon=31.0, settle=10.0))
 
 
 def test_a_diverging_sea_is_flagged_and_the_others_go_on(client, reference, tmp_path):
@@ -195,8 +198,10 @@ def test_a_member_keeps_its_time_series_on_request(client, reference, tmp_path):
 
 @pytest.mark.slow  # a lowering's solve compiles for about a minute
 def test_a_lowering_member_reaches_its_depth_and_reports_its_slack_sling_figures():
-    config = StudyConfig(horizon=40.0, settle=0.0, scenario="lowering", depth=10.0, speed=1.0)
+    lowering = SCENARIO.replace(lowering=Lowering(depth=10.0, speed=1.0))
+    config = StudyConfig(lowering, horizon=40.0, settle=0.0)
     member = dict(index=0, seed=0, hs=1.0, tp=8.0, relative_deg=0.0)
+    member.update(wind_speed=0.0, wind_relative_deg=0.0)  # a member of a grid without wind
     (record,) = solve_members(config, [member])
     assert record["ok"], record["reason"]
     # In air at the start, wet at depth: the top tension falls by the payload's buoyancy

@@ -21,21 +21,23 @@ import pytest
 from tuning import cluster, tune_ahc
 from vesselsim.control.design import WINCH_GAINS_FIELDS, load_winch_gains, save_winch_gains
 from vesselsim.control.winch import WinchGains
+from vesselsim.reference import reference_scenario
 from vesselsim.user_input import EXIT_INPUT, run_command
 from vesselsim.wire import static_tip_force
 
 SHORT = 15.0  # s: the shortest horizon the command takes (the 10 s window after 5 s)
 SEA = dict(hs=(1.5,), tp=(8.0,), headings=(0.0,))
+SCENARIO = reference_scenario(manoeuvre=False)  # the paper's vessel, holding its station
 
 
 @pytest.fixture(scope="module")
 def tuning_batch():
-    return tune_ahc.make_ahc_batch((0,), **SEA, horizon=SHORT)
+    return tune_ahc.make_ahc_batch(SCENARIO, (0,), **SEA, horizon=SHORT)
 
 
 @pytest.fixture(scope="module")
 def heldout_batch():
-    return tune_ahc.make_ahc_batch((1,), **SEA, horizon=SHORT)
+    return tune_ahc.make_ahc_batch(SCENARIO, (1,), **SEA, horizon=SHORT)
 
 
 # --- The cost -----------------------------------------------------------------------------
@@ -127,7 +129,7 @@ def test_on_a_cluster_each_sea_state_is_one_task_in_the_batchs_order():
     client = _RecordingClient()
     initial = WinchGains(anti_windup=3.0)
     result = tune_ahc.tune(
-        seeds=(4, 5), hs=(1.0, 2.0), headings=(0.0, 90.0), horizon=30.0, iterations=3,
+        SCENARIO, seeds=(4, 5), hs=(1.0, 2.0), headings=(0.0, 90.0), horizon=30.0, iterations=3,
         learning_rate=0.2, initial=initial, progress=False, client=client,
     )  # fmt: skip
     assert len(client.calls) == 3 * 8
@@ -177,7 +179,7 @@ def test_the_gradient_matches_central_differences(tuning_batch):
 @pytest.mark.slow
 def test_a_few_descent_steps_lower_the_cost(tuning_batch):
     result = tune_ahc.tune(
-        iterations=3, learning_rate=0.1, washout=True, progress=False, batch=tuning_batch
+        SCENARIO, iterations=3, learning_rate=0.1, washout=True, progress=False, batch=tuning_batch
     )
     costs = [r["cost"] for r in result.history]
     assert not result.rejected and len(costs) == 3

@@ -14,6 +14,7 @@ from tuning.cost import CostWeights, batch_cost, member_cost
 from tuning.design import from_params, to_params
 from tuning.scenarios import make_batch
 from vesselsim.control.design import default_design
+from vesselsim.reference import reference_scenario
 
 pytestmark = pytest.mark.slow
 TP = 8.0
@@ -23,7 +24,7 @@ _OPTIONS = (CostWeights(), 1e-6, 1e-6, 0.02, 200_000)
 
 
 def test_grad_matches_central_differences_on_300_s():
-    batch = make_batch(("unloaded",), seeds=(0,), horizon=300.0)
+    batch = make_batch(reference_scenario(), ("unloaded",), seeds=(0,), horizon=300.0)
     theta0 = to_params(default_design(), TP)
 
     def cost(theta):
@@ -56,7 +57,7 @@ def _worst_central_difference_error(cost, theta0, h=1e-4) -> float:
 
 
 def test_vmap_of_grad_equals_a_loop_over_the_batch():
-    batch = make_batch(("unloaded", "loaded"), seeds=(0, 1), horizon=60.0)
+    batch = make_batch(reference_scenario(), ("unloaded", "loaded"), seeds=(0, 1), horizon=60.0)
     design = default_design()
     members = (batch.models, batch.envs, batch.states, batch.holds, batch.noises)
 
@@ -92,7 +93,7 @@ def test_crane_cost_grad_matches_central_differences():
     from tuning import tune_crane
     from vesselsim.control.design import default_crane_design
 
-    batch = tune_crane.make_crane_batch((0,), 20.0)
+    batch = tune_crane.make_crane_batch(reference_scenario(manoeuvre=False), (0,), 20.0)
     theta0 = tune_crane.to_params(default_crane_design())
 
     def cost(theta):

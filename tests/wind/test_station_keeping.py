@@ -4,6 +4,8 @@ error down, and the wind load it cancels is the one the vessel feels."""
 import numpy as np
 import pytest
 
+from vesselsim.reference import reference_scenario
+from vesselsim.scenario import WindSpec
 from vesselsim.studies.dp_runs import run_station_keeping
 
 
@@ -12,7 +14,9 @@ def test_the_feed_forward_lowers_the_position_error_in_a_gusty_beam_wind():
     # Heading −25°: from 65° the wind is on the starboard beam; 12 m/s the vessel holds.
     runs = {
         ff: run_station_keeping(
-            1200.0, wind_speed=12.0, wind_from_deg=65.0, wind_feedforward=ff, after=400.0
+            reference_scenario(manoeuvre=False, wind=WindSpec(12.0, from_deg=65.0, feedforward=ff)),
+            1200.0,
+            after=400.0,
         )
         for ff in (True, False)
     }

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .. import _validation as check
+from .. import validation as check
 from ..constants import RHO_WATER
 from ..linalg import solve3
 from ..thrusters import ThrusterParams, bollard_point

@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .. import _validation as check
+from .. import validation as check
 from ..constants import GRAVITY
 from ..linalg import spd_solve
 from ..multibody import (
@@ -379,7 +379,8 @@ def default_crane_controller(
     filter. `gain_options` go to `default_crane_gains` (zeta, integral_ratio, tau_max,
     lower, upper)."""
     gains = default_crane_gains(mb, setpoint, omega_n, smooth=smooth, **gain_options)
-    return CraneController(crane_reference_filter(smooth=smooth), setpoint, gains, load_feedforward)
+    reference = crane_reference_filter(smooth=smooth, joints=mb.n_joints)
+    return CraneController(reference, setpoint, gains, load_feedforward)
 
 
 class CraneState(eqx.Module):

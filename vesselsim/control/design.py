@@ -60,6 +60,8 @@ DESIGN_FIELDS = {
     "k4_rate": "observer κ₄, K₄ = κ₄ M [1/s²]",
     "k3_ratio": "observer K₃/K₄ [1/s]",
 }
+"""The fields of a DP `Design` (DP and observer gains as design numbers), each with what it
+means and its unit; the keys of a DP gains file."""
 CRANE_GAINS_FORMAT = "vesselsim-crane-gains/1"
 CRANE_DESIGN_FIELDS = {
     "omega_n": "drive natural frequencies ω_n per joint [rad/s]",
@@ -67,6 +69,8 @@ CRANE_DESIGN_FIELDS = {
     "integral_ratio": "drive integral ratio r, K_I = K_p ω_n r [-]",
     "reference_omega": "reference-model natural frequencies ω_r per joint [rad/s]",
 }
+"""The fields of a `CraneDesign` (crane drive and reference-model gains per joint), each
+with what it means and its unit; the keys of a crane gains file."""
 
 
 class Design(eqx.Module):
@@ -332,11 +336,25 @@ def save_crane_gains(design: CraneDesign, path, info: dict | None = None) -> pat
     return _write(path, CRANE_GAINS_FORMAT, CRANE_DESIGN_FIELDS, design, {}, info)
 
 
-def load_crane_gains(path, k: int = 3) -> CraneDesign:
-    """Read a crane gains file; ValueError saying what is missing, of the wrong type,
-    unknown or out of range (the stability limits and `CRANE_DESIGN_MAX`)."""
+def _joint_count(doc: dict, what: str, path) -> int:
+    """The joints a crane gains file is for: the length of its lists (all alike)."""
+    sizes = {len(v) for n in CRANE_DESIGN_FIELDS if isinstance(v := doc[n], list)}
+    if len(sizes) != 1:
+        got = "one number per field" if not sizes else f"lists of lengths {sorted(sizes)}"
+        raise ValueError(
+            f"{what} {str(path)!r}: the joint count comes from its lists (one number per "
+            f"joint), which must all have one length, got {got}; or pass k, the joints"
+        )
+    return sizes.pop()
+
+
+def load_crane_gains(path, k: int | None = None) -> CraneDesign:
+    """Read a crane gains file for a crane of `k` joints (None: as many as the file's
+    lists have); ValueError saying what is missing, of the wrong type, unknown or out of
+    range (the stability limits and `CRANE_DESIGN_MAX`)."""
     what = "crane gains file"
     doc = _read(path, what, CRANE_GAINS_FORMAT, CRANE_DESIGN_FIELDS)
+    k = _joint_count(doc, what, path) if k is None else k
     values = [_field_values(doc, n, m, k, what, path) for n, m in CRANE_DESIGN_FIELDS.items()]
     design = CraneDesign(*(jnp.asarray(v) for v in values))
     check_crane_design(design, k, bounded=True)

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .. import _validation as check
+from .. import validation as check
 from ..kinematics import rot_z
 from .reference_filter import wrap_angle
 

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .. import _validation as check
+from .. import validation as check
 from .saturation import DEFAULT_SHARPNESS, saturate
 
 #: Vessel reference model of MODEL.md §12 (default): ω_r [rad/s], ζ_r [-], and the rate
@@ -40,10 +40,10 @@ VESSEL_RATE_LIMITS = (0.1, 0.1, 0.003)
 VESSEL_ANGULAR = (False, False, True)
 
 #: Crane joints (MODEL.md §10 eq. 99 gives no numbers: these are defaults). A slow,
-#: critically damped filter with ≈ 3°/s joint rate limits.
+#: critically damped filter with a ≈ 3°/s rate limit on every joint [rad/s].
 CRANE_REFERENCE_OMEGA = 0.5
 CRANE_REFERENCE_ZETA = 1.0
-CRANE_RATE_LIMITS = (0.05, 0.05, 0.05)
+CRANE_RATE_LIMIT = 0.05
 
 
 # --- Shared helpers ---------------------------------------------------------------------
@@ -181,16 +181,29 @@ def vessel_reference_filter(
 
 
 def crane_reference_filter(
-    rate_limits=CRANE_RATE_LIMITS,
+    rate_limits=CRANE_RATE_LIMIT,
     omega=CRANE_REFERENCE_OMEGA,
     zeta=CRANE_REFERENCE_ZETA,
     sharpness=DEFAULT_SHARPNESS,
     smooth: bool = False,
+    *,
+    joints: int | None = None,
 ) -> ReferenceFilterParams:
     """Crane joint reference model (MODEL.md eq. 99): one filter per joint, `rate_limits`
-    (k,) [rad/s]. Joint errors are not wrapped (a slew joint may wind past ±π on purpose).
-    The numbers are defaults: MODEL.md gives none."""
+    (k,) [rad/s], or one rate limit for each of `joints` joints. Joint errors are not
+    wrapped (a slew joint may wind past ±π on purpose). The numbers are defaults: MODEL.md
+    gives none."""
     rate_limits = jnp.asarray(rate_limits, dtype=float)
+    if rate_limits.ndim == 0:
+        if joints is None:
+            raise ValueError("crane_reference_filter: one rate limit needs `joints`, the count")
+        if not isinstance(joints, int) or joints < 1:
+            raise ValueError(f"joints must be an int >= 1, got {joints!r}")
+        rate_limits = jnp.full(joints, rate_limits)
+    elif joints is not None and rate_limits.shape != (joints,):
+        raise ValueError(
+            f"rate_limits must have {joints} entries (one per joint), got shape {rate_limits.shape}"
+        )
     return ReferenceFilterParams(omega, zeta, rate_limits, sharpness, smooth)
 
 

@@ -29,7 +29,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .. import _validation as check
+from .. import validation as check
 from ..constants import RHO_WATER
 from ..thrusters import ThrusterParams, bollard_point
 from .saturation import SMOOTH_ORDER, saturate_rational

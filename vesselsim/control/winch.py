@@ -31,7 +31,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .. import _validation as check
+from .. import validation as check
 from .saturation import saturate
 
 _SCALAR = check.shape()

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .. import _validation as check
+from .. import validation as check
 from ..wind.field import Wind, wind_velocity
 from ..wind.loads import HullWindage, hull_wind_load
 

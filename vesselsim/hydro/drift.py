@@ -20,8 +20,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validation import check_in_range, check_positive
 from ..constants import GRAVITY, RHO_WATER
+from ..validation import check_in_range, check_positive
 from .sea import SeaState
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import equinox as eqx
 from jaxtyping import Array, Float
 
-from .. import _validation as check
+from .. import validation as check
 
 
 def _floats_with_freeboard(name, draught, hull) -> None:

@@ -14,7 +14,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .. import _validation as check
+from .. import validation as check
 from ..constants import GRAVITY, RHO_WATER
 from ..kinematics import rotation
 from ..ports import vessel_wrench

@@ -22,8 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validation import check_finite, check_nonnegative, is_concrete
 from ..constants import GRAVITY
+from ..validation import check_finite, check_nonnegative, is_concrete
 from .spectrum import check_jonswap_parameters, jonswap_shape
 
 #: Default frequency range of the discretised spectrum [rad/s] (MODEL.md §12).
@@ -117,7 +117,8 @@ def sea_state(
         n_components: N >= 1, a Python int (it fixes array shapes).
         direction: propagation direction β_w [rad], NED, towards (from north = π).
         key: JAX PRNG key; `vmap` over keys gives a batched `SeaState`.
-        omega_min, omega_max: frequency range [rad/s], 0 < omega_min < omega_max.
+        omega_min: lower end of the frequency range [rad/s], 0 < omega_min < omega_max.
+        omega_max: upper end of the frequency range [rad/s].
         g: gravitational acceleration [m/s²].
 
     Raises:
@@ -269,6 +270,11 @@ def wave_elevation(sea: SeaState, t: ArrayLike, x: ArrayLike, y: ArrayLike) -> F
 BAND_ENERGY_LIMIT = 0.05
 
 
+def steepness(hs: float, tp: float, g: float = GRAVITY) -> float:
+    """The sea's significant steepness S_p = 2π Hs / (g Tp²) [-] (DNV-RP-C205 §3.5.5.4)."""
+    return 2.0 * np.pi * float(hs) / (g * float(tp) ** 2)
+
+
 def steepness_limit(tp: float) -> float:
     """The steepest sea state that occurs, S_p = 2π Hs / (g Tp²) (DNV-RP-C205 §3.5.5.4):
     1/15 for Tp <= 8 s, 1/25 for Tp >= 15 s, linear in Tp between; steeper seas break."""
@@ -327,7 +333,7 @@ def sea_validity(
                 f"{omega_min:.3g}–{omega_max:.3g} rad/s: the simulated sea has Hs ≈ "
                 f"{hs_real:.3g} m, not {hs:g} m"
             )
-        steep = 2.0 * np.pi * hs / (g * tp**2)
+        steep = steepness(hs, tp, g)
         limit = steepness_limit(tp)
         if steep > limit:
             issues.append(

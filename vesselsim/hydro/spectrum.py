@@ -9,7 +9,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validation import check_finite, check_in_range, check_nonnegative, check_positive
+from ..validation import check_finite, check_in_range, check_nonnegative, check_positive
 
 #: Allowed range of the peak-enhancement factor γ. Inside it the closed-form normalisation
 #: (1 − 0.287 ln γ) keeps ∫S dω within 2 % of Hs²/16 (DNV-RP-C205 §3.5.5); it falls to
@@ -66,7 +66,7 @@ def jonswap(omega: ArrayLike, hs: ArrayLike, tp: ArrayLike, gamma: ArrayLike) ->
         omega: wave frequencies [rad/s], any shape.
         hs: significant wave height Hs >= 0 [m].
         tp: peak period Tp > 0 [s].
-        gamma: peak-enhancement factor γ in [1, 7] [-].
+        gamma: peak-enhancement factor γ [-], in [1, 7].
 
     Returns:
         S(ω), the shape of `omega`.

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .. import _validation as check
+from .. import validation as check
 from ..constants import GRAVITY, RHO_WATER
 from .sea import SeaState
 
@@ -302,8 +302,8 @@ def _computed_once(values, live):
     sines of its two (2, N) arguments were evaluated in 3 fusions forward and in 13 in the
     reverse pass (an `optimization_barrier` is dropped before fusion). The outputs of a
     conditional are buffers, so passing the transcendentals through one evaluates each
-    once: the kernel went from 26.1 to 17.0 µs and its pose gradient from 47.4 to 21.8 µs
-    (benchmarks/bench_waves.py, in a compiled loop).
+    once (`benchmarks/bench_waves.py` times the kernel and its pose gradient; the measured
+    figures are on the documentation's benchmarks page).
 
     live: the predicate, `t` finite (the other branch is NaN, which is what a non-finite
     time gives anyway). It must be traced, or XLA folds the conditional away, and

@@ -14,14 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import wrap
+from ..scenario import Layout
 from .case_study import CASES, ROLL_BAND
+from .common import layout_names
 
 #: Window of the wire-shape snapshots [s] (MODEL.md §13: during the northward move).
 WIRE_WINDOW = (500.0, 650.0)
 #: Number of wire-shape snapshots in Fig. 21.
 WIRE_SNAPSHOTS = 6
-THRUSTER_NAMES = ("main stbd", "main port", "tunnel")
-JOINT_NAMES = ("slew", "luff", "jib")
 CASE_COLOURS = {"loaded": "C0", "unloaded": "C1"}
 
 #: name -> (paper figure, one-line caption); the order of the report.
@@ -67,7 +67,22 @@ def _runs(result) -> dict:
     return result.runs if hasattr(result, "runs") else dict(result)
 
 
-def _cases(result) -> list[str]:
+def layout_of(result, layout: Layout | None = None) -> Layout:
+    """The names of the thrusters and crane joints: `layout` if given, else the result's
+    (`CaseStudyResult.layout`), else numbered from the first run's shapes (thrust columns;
+    the coordinates past the vessel's six)."""
+    if layout is not None:
+        return layout
+    own = getattr(result, "layout", None)
+    if own is not None:
+        return own
+    run = _runs(result)[case_names(result)[0]]
+    thrust = getattr(run.signals, "thrust", None)
+    m = 0 if thrust is None else int(np.shape(thrust)[-1])
+    return Layout.numbered(m, int(np.shape(run.state.q)[-1]) - 6)
+
+
+def case_names(result) -> list[str]:
     """The cases present, in the canonical order."""
     runs = _runs(result)
     return [c for c in CASES if c in runs] + [c for c in runs if c not in CASES]
@@ -94,7 +109,7 @@ def has_wind(run) -> bool:
 def skipped_figures(result) -> dict[str, str]:
     """name -> why the figure is not drawn for this result (empty when all are drawn)."""
     skipped = {}
-    cases = _cases(result)
+    cases = case_names(result)
     if not all(c in cases for c in ("loaded", "unloaded")):
         skipped["fig18_differences"] = (
             f"needs both the loaded and the unloaded case; this run has only {', '.join(cases)}"
@@ -124,7 +139,7 @@ def _grid(ax):
 def figure_positions(result):
     """Fig. 15: N, E, ψ (actual, estimated, reference) and roll φ; one column per case."""
     plt = pyplot()
-    cases = _cases(result)
+    cases = case_names(result)
     fig, axes = plt.subplots(4, len(cases), figsize=(6.5 * len(cases), 10), squeeze=False)
     for col, case in enumerate(cases):
         run = _runs(result)[case]
@@ -167,7 +182,7 @@ def _share_rows(axes):
 def figure_velocities(result):
     """Fig. 16: body-axes u, v [m/s] and r [deg/s], actual against estimated; per case."""
     plt = pyplot()
-    cases = _cases(result)
+    cases = case_names(result)
     fig, axes = plt.subplots(3, len(cases), figsize=(6.5 * len(cases), 8), squeeze=False)
     rows = [("Surge u [m/s]", 0, 0, 1.0), ("Sway v [m/s]", 1, 1, 1.0)]
     rows.append(("Yaw rate r [deg/s]", 5, 2, float(np.rad2deg(1.0))))
@@ -191,10 +206,12 @@ def figure_velocities(result):
     return fig
 
 
-def figure_power(result):
-    """Fig. 17: |P| per thruster (per case), total |P| and cumulative energy (overlaid)."""
+def figure_power(result, layout: Layout | None = None):
+    """Fig. 17: |P| per thruster (per case), total |P| and cumulative energy (overlaid);
+    the thrusters named by `layout_of(result, layout)`."""
     plt = pyplot()
-    cases = _cases(result)
+    cases = case_names(result)
+    names = layout_names(layout_of(result, layout).thrusters)
     fig = plt.figure(figsize=(6.5 * len(cases), 9))
     grid = fig.add_gridspec(3, len(cases))
     top = [fig.add_subplot(grid[0, i]) for i in range(len(cases))]
@@ -205,7 +222,7 @@ def figure_power(result):
         t = np.asarray(run.t)
         power = np.abs(np.asarray(run.signals.power)) / 1e3
         for i in range(power.shape[1]):
-            name = THRUSTER_NAMES[i] if i < len(THRUSTER_NAMES) else f"thruster {i + 1}"
+            name = names[i] if i < len(names) else f"thruster {i + 1}"
             ax.plot(t, power[:, i], lw=0.8, label=name)
         ax.set_title(f"{case}: power per thruster")
         ax.set_ylabel("|P| [kW]")
@@ -232,7 +249,7 @@ def figure_power(result):
 def case_differences(result) -> dict[str, np.ndarray]:
     """Loaded minus unloaded, on the loaded case's time grid.
 
-    Returns t (T,) [s], joints (T, 3) [rad], north, east (T,) [m], yaw, roll (T,) [rad];
+    Returns t (T,) [s], joints (T, k) [rad], north, east (T,) [m], yaw, roll (T,) [rad];
     yaw wrapped to (−π, π]. The unloaded run is interpolated when the grids differ.
     """
     loaded, unloaded = result.runs["loaded"], result.runs["unloaded"]
@@ -245,7 +262,7 @@ def case_differences(result) -> dict[str, np.ndarray]:
     d = q_l - q_u
     return {
         "t": t,
-        "joints": d[:, 6:9],
+        "joints": d[:, 6:],
         "north": d[:, 0],
         "east": d[:, 1],
         "yaw": wrap(d[:, 5]),
@@ -253,13 +270,16 @@ def case_differences(result) -> dict[str, np.ndarray]:
     }
 
 
-def figure_differences(result):
-    """Fig. 18: loaded − unloaded of the crane joints, N, E, ψ and φ."""
+def figure_differences(result, layout: Layout | None = None):
+    """Fig. 18: loaded − unloaded of the crane joints (named by `layout_of(result,
+    layout)`), N, E, ψ and φ."""
     plt = pyplot()
     d = case_differences(result)
     t = d["t"]
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
-    for i, name in enumerate(JOINT_NAMES):
+    names = layout_names(layout_of(result, layout).joints)
+    for i in range(d["joints"].shape[1]):
+        name = names[i] if i < len(names) else f"joint {i + 1}"
         axes[0].plot(t, np.rad2deg(d["joints"][:, i]), lw=0.8, label=name)
     axes[0].set_ylabel("Δ joint angle [deg]")
     axes[0].legend(loc="best", fontsize=8)
@@ -301,7 +321,7 @@ def figure_roll_spectrum(result):
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 5))
     top = 0.0
-    for case in _cases(result):
+    for case in case_names(result):
         run = _runs(result)[case]
         window = result.summary.get(case, {}).get("window_s") or [run.t[0], run.t[-1]]
         f, a = roll_amplitude_spectrum(run.t, np.rad2deg(np.asarray(run.state.q)[:, 3]), window)
@@ -426,7 +446,7 @@ def figure_wind(result):
     cancels) and the speed of the DP's filtered anemometer reading. One column per case
     with a wind."""
     plt = pyplot()
-    cases = [c for c in _cases(result) if has_wind(_runs(result)[c])]
+    cases = [c for c in case_names(result) if has_wind(_runs(result)[c])]
     fig, axes = plt.subplots(
         1 + len(WIND_ROWS), len(cases), figsize=(6.5 * len(cases), 9), sharex=True, squeeze=False
     )

@@ -12,13 +12,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..analysis import rms, wrap
-from ..user_input import replaced_folder
+from ..user_input import replaced_folder, write_file_atomically
 from . import figures
 from .case_study import ROLL_BAND
 
@@ -34,8 +33,6 @@ REFERENCES = (
 )
 
 DOF = ("N", "E", "D", "roll", "pitch", "yaw")
-JOINTS = ("slew", "luff", "jib")
-THRUSTERS = ("main_stbd", "main_port", "tunnel")
 AXES = ("N", "E", "D")
 BODY_AXES = ("x", "y", "z")
 DP_NED = ("N", "E", "yaw")
@@ -57,7 +54,7 @@ ENERGY_INCREASE_MAX = 0.05  # "slightly more": 0 < E_loaded / E_unloaded − 1 �
 
 
 def _cases(result) -> list[str]:
-    return figures._cases(result)
+    return figures.case_names(result)
 
 
 def _get(obj, path: str):
@@ -69,8 +66,8 @@ def _get(obj, path: str):
     return obj
 
 
-# name -> (source attribute path, column slice or None, component dim and labels or None,
-#          units, long_name)
+# name -> (source attribute path, column slice or None, component dim and labels or None
+#          (None: the layout's names, or numbered), units, long_name)
 _VARIABLES = {
     "position": ("state.q", slice(0, 3), ("axis", AXES), "m", "vessel position, NED"),
     "attitude": (
@@ -80,7 +77,7 @@ _VARIABLES = {
         "rad",
         "vessel attitude, ZYX Euler angles roll φ, pitch θ, yaw ψ",
     ),
-    "joint_angle": ("state.q", slice(6, 9), ("joint", JOINTS), "rad", "crane joint angles"),
+    "joint_angle": ("state.q", slice(6, None), ("joint", None), "rad", "crane joint angles"),
     "linear_velocity": (
         "signals.omega",
         slice(0, 3),
@@ -95,7 +92,13 @@ _VARIABLES = {
         "rad s-1",
         "vessel angular velocity in body axes (p, q, r)",
     ),
-    "joint_rate": ("signals.omega", slice(6, 9), ("joint", JOINTS), "rad s-1", "crane joint rates"),
+    "joint_rate": (
+        "signals.omega",
+        slice(6, None),
+        ("joint", None),
+        "rad s-1",
+        "crane joint rates",
+    ),
     "energy": ("state.energy", None, None, "J", "thruster energy, integral of sum |P_i| dt"),
     "eta_d": (
         "signals.eta_d",
@@ -132,25 +135,25 @@ _VARIABLES = {
         "N, N, N m",
         "commanded DP force and moment, body axes (X, Y, N)",
     ),
-    "thrust": ("signals.thrust", None, ("thruster", THRUSTERS), "N", "thrust per thruster"),
+    "thrust": ("signals.thrust", None, ("thruster", None), "N", "thrust per thruster"),
     "power": (
         "signals.power",
         None,
-        ("thruster", THRUSTERS),
+        ("thruster", None),
         "W",
         "shaft power per thruster, P = Q_m ω_p",
     ),
     "crane_reference": (
         "signals.crane_reference",
         None,
-        ("joint", JOINTS),
+        ("joint", None),
         "rad",
         "crane joint reference q_cd",
     ),
     "crane_torque": (
         "signals.crane_torque",
         None,
-        ("joint", JOINTS),
+        ("joint", None),
         "N m",
         "crane drive torques, feed-forward included",
     ),
@@ -233,7 +236,7 @@ def _stack(result, cases, path, columns):
     return np.stack(out)
 
 
-def _attr(value):
+def netcdf_attribute(value):
     """A NetCDF-legal attribute value: str, float or int; containers as JSON strings."""
     if isinstance(value, bool | np.bool_):
         return int(value)
@@ -245,17 +248,17 @@ def _attr(value):
         return value
     if value is None:
         return "none"
-    return json.dumps(_jsonable(value))
+    return json.dumps(jsonable(value))
 
 
-def _jsonable(value):
+def jsonable(value):
     """Plain JSON types (NumPy scalars and arrays converted; NaN kept as JSON NaN)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, np.generic):
         return value.item()
     return value
@@ -267,12 +270,15 @@ def to_dataset(result):
     Dims ("case", "time") or ("case", "time", component); every variable has `units` and
     `long_name` (vectors of mixed units, such as (N, E, yaw), list them per component in
     order). Derived: `roll` [rad], `total_power` = Σ|P_i| [W], `top_tension` =
-    |tip_force| [N], `crane_joint_error` = q_c − q_cd [rad]. Dataset attrs: `result.info`
-    flattened (dicts and lists as JSON strings), title, conventions, references.
+    |tip_force| [N], `crane_joint_error` = q_c − q_cd [rad]. The "thruster" and "joint"
+    coordinates are the result's layout's names (`figures.layout_of`). Dataset attrs:
+    `result.info` flattened (dicts and lists as JSON strings), title, conventions,
+    references.
     """
     import xarray as xr
 
     cases = _cases(result)
+    layout = figures.layout_of(result)
     t = np.asarray(result.runs[cases[0]].t, dtype=float)
     for c in cases[1:]:
         tc = np.asarray(result.runs[c].t, dtype=float)
@@ -316,11 +322,11 @@ def to_dataset(result):
         "time": ("time", t, {"units": "s", "long_name": "simulation time"}),
         "axis": ("axis", list(AXES), {"long_name": "NED axis"}),
         "angle": ("angle", list(DOF[3:]), {"long_name": "Euler angle"}),
-        "joint": ("joint", list(JOINTS), {"long_name": "crane joint"}),
+        "joint": ("joint", list(layout.joints), {"long_name": "crane joint"}),
         "body_axis": ("body_axis", list(BODY_AXES), {"long_name": "body axis"}),
         "dp_ned": ("dp_ned", list(DP_NED), {"long_name": "DP degree of freedom, NED"}),
         "dp_body": ("dp_body", list(DP_BODY), {"long_name": "DP degree of freedom, body"}),
-        "thruster": ("thruster", list(THRUSTERS), {"long_name": "thruster"}),
+        "thruster": ("thruster", list(layout.thrusters), {"long_name": "thruster"}),
     }
     if "tension" in data:
         n = data["tension"].shape[-1]
@@ -330,40 +336,18 @@ def to_dataset(result):
         coords["node"] = ("node", np.arange(1, n + 1), {"long_name": "wire node (0 is the tip)"})
     if "measured_wind" in data:
         coords["horizontal"] = ("horizontal", list(HORIZONTAL), {"long_name": "NED axis"})
-    attrs = {k: _attr(v) for k, v in result.info.items()}
+    attrs = {k: netcdf_attribute(v) for k, v in result.info.items()}
     attrs.update(
         title=TITLE,
         conventions=CONVENTIONS,
-        references=REFERENCES,
+        references=references(result),
         angle_units="rad (radians) throughout this file",
-        summary_json=json.dumps(_jsonable(result.summary)),
+        summary_json=json.dumps(jsonable(result.summary)),
     )
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
 # --- Writing ----------------------------------------------------------------------------
-
-
-def _temporary(out_dir: Path, name: str) -> Path:
-    """An empty temporary file next to `name` in `out_dir` (same file system: atomic move)."""
-    fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".tmp")
-    os.close(fd)
-    # mkstemp creates the file private (0600); the results get the usual umask permissions.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    return Path(tmp)
-
-
-def _write_text_atomic(path: Path, text: str) -> Path:
-    tmp = _temporary(path.parent, path.name)
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
 
 
 def write_results(result, out_dir) -> dict[str, Path]:
@@ -382,7 +366,7 @@ def write_results(result, out_dir) -> dict[str, Path]:
     with replaced_folder("out_dir", out) as tmp:
         to_dataset(result).to_netcdf(tmp / "results.nc", engine="h5netcdf")
         (tmp / "summary.json").write_text(
-            json.dumps(_jsonable(result.summary), indent=2) + "\n", encoding="utf-8"
+            json.dumps(jsonable(result.summary), indent=2) + "\n", encoding="utf-8"
         )
         paths = dict(figures.write_figures(result, tmp))
         paths["report"] = write_report(result, paths, tmp)
@@ -394,7 +378,7 @@ def write_results(result, out_dir) -> dict[str, Path]:
 # --- Summary table and report -----------------------------------------------------------
 
 
-def _format_value(value) -> str:
+def format_value(value) -> str:
     if isinstance(value, bool):
         return str(value)
     if isinstance(value, int | np.integer):
@@ -402,9 +386,9 @@ def _format_value(value) -> str:
     if isinstance(value, float | np.floating):
         return f"{float(value):.4g}"
     if isinstance(value, list | tuple | np.ndarray):
-        return ", ".join(_format_value(v) for v in value)
+        return ", ".join(format_value(v) for v in value)
     if isinstance(value, dict):
-        return ", ".join(f"{k}: {_format_value(v)}" for k, v in value.items())
+        return ", ".join(f"{k}: {format_value(v)}" for k, v in value.items())
     return str(value)
 
 
@@ -419,7 +403,7 @@ def _metrics(summary: dict) -> list[str]:
 def _rows(summary: dict) -> tuple[list[str], list[list[str]]]:
     cases = list(summary)
     rows = [
-        [m] + [_format_value(summary[c][m]) if m in summary[c] else "–" for c in cases]
+        [m] + [format_value(summary[c][m]) if m in summary[c] else "–" for c in cases]
         for m in _metrics(summary)
     ]
     return ["metric", *cases], rows
@@ -439,7 +423,7 @@ def format_summary_table(summary: dict) -> str:
     return "\n".join([line(header), rule, *(line(r) for r in rows)])
 
 
-def _markdown_table(header, rows) -> str:
+def markdown_table(header, rows) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)
@@ -653,7 +637,21 @@ def _info_rows(info: dict) -> list[list[str]]:
         "wind_speed_m_s": "m/s",
         "wind_from_deg": "deg",
     }
-    return [[k, _format_value(v), units.get(k, "")] for k, v in info.items()]
+    return [[k, format_value(v), units.get(k, "")] for k, v in info.items()]
+
+
+def is_paper(result) -> bool:
+    """Whether `result` simulated the paper's configuration (a result without its scenario
+    is taken to be the paper's, as every result was before scenarios)."""
+    scenario = getattr(result, "scenario", None)
+    return scenario is None or scenario.paper
+
+
+def references(result) -> str:
+    """What the run's configuration is: the paper's (`REFERENCES`) or the scenario's name."""
+    if is_paper(result):
+        return REFERENCES
+    return f"{result.scenario.name} (not the paper's configuration)"
 
 
 def write_report(result, figure_paths: dict, out_dir) -> Path:
@@ -664,16 +662,23 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    lines = [f"# {TITLE}", "", f"Scenario and configuration: {REFERENCES}.", ""]
+    lines = [f"# {TITLE}", "", f"Scenario and configuration: {references(result)}.", ""]
     lines += ["## Parameters and timings", ""]
-    lines += [_markdown_table(["parameter", "value", "unit"], _info_rows(result.info)), ""]
+    lines += [markdown_table(["parameter", "value", "unit"], _info_rows(result.info)), ""]
+    layout = figures.layout_of(result)
+    lines += [
+        f"Thrusters ({len(layout.thrusters)}): {', '.join(layout.thrusters)}; crane joints "
+        f"({len(layout.joints)}): {', '.join(layout.joints)}, in the order of every "
+        "per-thruster and per-joint value.",
+        "",
+    ]
     lines += ["## Summary", ""]
     lines += [
         "Window statistics over `window_s`; energy and peak power over the whole run; "
         "`_deg` values in degrees.",
         "",
     ]
-    lines += [_markdown_table(*_rows(result.summary)), ""]
+    lines += [markdown_table(*_rows(result.summary)), ""]
     lines += ["## Range of validity", ""]
     lines += [
         f"- {case}, {e['check']}: {'ok' if e['ok'] else '**outside**'}: {e['message']}."
@@ -691,11 +696,12 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
         else:
             why = skipped.get(name, "not drawn")
             lines += [f"*{label} ({caption}): not drawn: {why}.*", ""]
-    lines += ["## Against the paper", ""]
-    for f in paper_findings(result):
-        lines.append(
-            f"- **{f['finding']}.** Paper: {f['paper']}. This run: {f['measured']}. "
-            f"Verdict: **{f['verdict']}**" + (f" ({f['why']})." if f["why"] else ".")
-        )
-    lines.append("")
-    return _write_text_atomic(out / "report.md", "\n".join(lines))
+    if is_paper(result):
+        lines += ["## Against the paper", ""]
+        for f in paper_findings(result):
+            lines.append(
+                f"- **{f['finding']}.** Paper: {f['paper']}. This run: {f['measured']}. "
+                f"Verdict: **{f['verdict']}**" + (f" ({f['why']})." if f["why"] else ".")
+            )
+        lines.append("")
+    return write_file_atomically(out / "report.md", "\n".join(lines))

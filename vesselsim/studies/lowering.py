@@ -16,10 +16,9 @@ summary.json, the figures and report.md.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import platform
-import sys
-import time
 from dataclasses import dataclass, field
 
 import equinox as eqx
@@ -29,21 +28,17 @@ import numpy as np
 
 from .. import user_input as ui
 from ..analysis import rms
-from ..constants import GRAVITY
-from ..control.crane import default_crane_controller
+from ..control.crane import CraneController, default_crane_controller
 from ..control.winch import PayoutPlan, WinchGains
+from ..hydro.model import Environment
 from ..programs import stored_program
-from ..reference import (
-    SEA_GAMMA,
-    default_dp_controller,
-    reference_environment,
-    reference_model,
-    reference_payload,
-    reference_wire,
-)
-from ..simulate import canonical, default_solver, run_in_chunks, solve_closed_loop, solver_name
+from ..scenario import Lowering, Scenario
+from ..simulate import canonical, default_solver, solve_closed_loop, solver_name
 from ..system import (
     ClosedLoopRun,
+    ClosedLoopState,
+    DPController,
+    VesselModel,
     WinchLoop,
     initial_closed_loop_state,
     static_equilibrium,
@@ -52,8 +47,9 @@ from ..system import (
 from ..winch import WinchParams
 from ..wire import WireState, hanging_initial_state, tip_loads
 from . import validity
-from .case_study import check_wind, wind_parameters, wind_statistics
+from .common import check_wind, station_keeping_dp, wind_parameters, wind_statistics
 from .lowering_io import write_lowering  # noqa: F401  (the study's writer, re-exported)
+from .timing import timed_chunks
 
 #: Time the loop gets after the nominal end of the payout before the hold [s]: the
 #: reference speed's lag and the payout's approach end within a few of their time constants.
@@ -80,11 +76,12 @@ LENGTH_TOLERANCE = 1e-5
 class LoweringResult:
     """The run (`ClosedLoopRun`, NumPy leaves, leading axis time T), its summary dict and
     `info`: the plan's lengths [m], its times [s] (lowered, hold start, end) and the
-    windows the summary uses."""
+    windows the summary uses; scenario: what was simulated."""
 
     run: ClosedLoopRun
     summary: dict
     info: dict = field(default_factory=dict)
+    scenario: Scenario | None = None
 
 
 @dataclass
@@ -108,18 +105,18 @@ class Hanging:
         return float(self.wire.pos[-1, 2])
 
 
-def _wire(length, payload_mass):
-    # Through the splash zone the waves' water motion acts on the wire and payload.
-    return reference_wire(
-        length=length, payload=reference_payload(payload_mass), wave_kinematics=True
-    )
+def with_wire_length(model: VesselModel, length: float) -> VesselModel:
+    """The model with `length` [m] of its wire out, the waves' water motion on the wire
+    and payload (`WireParams.wave_kinematics`): through the splash zone it acts on them."""
+    wire = dataclasses.replace(model.wire, length=length, wave_kinematics=True)
+    return eqx.tree_at(lambda m: m.wire, model, wire)
 
 
-def hanging(length: float, payload_mass: float, dp) -> Hanging:
-    """The vessel in static equilibrium with `length` [m] of wire out carrying the
-    reference payload of `payload_mass` [kg], its wire hanging at rest below the tip, the
-    vessel at the DP's start pose and the crane at its reference pose."""
-    model = reference_model(wire=_wire(length, payload_mass))
+def hanging(model: VesselModel, dp: DPController, length: float) -> Hanging:
+    """The vessel in static equilibrium with `length` [m] of the model's wire out carrying
+    its payload, the wire hanging at rest below the tip, the vessel at the DP's start pose
+    and the crane at the model's pose."""
+    model = with_wire_length(model, length)
     guess = jnp.zeros(model.n).at[jnp.array([0, 1, 5])].set(dp.start)
     q = static_equilibrium(model, guess.at[6:].set(model.crane_pose))
     tip = model.tip_position(q)
@@ -129,7 +126,7 @@ def hanging(length: float, payload_mass: float, dp) -> Hanging:
     return Hanging(float(length), q, tip, wire, tension)
 
 
-def length_for(payload_z: float, payload_mass: float, dp, guess: float) -> Hanging:
+def length_for(model: VesselModel, dp: DPController, payload_z: float, guess: float) -> Hanging:
     """The statics (`hanging`) at the wire length that puts the payload node at NED
     `payload_z` [m]: a fixed-point iteration l ← l + (z − z_payload(l)) from `guess` [m].
     The payload moves one-for-one with the length but for the stretch and the tip's rise
@@ -137,7 +134,7 @@ def length_for(payload_z: float, payload_mass: float, dp, guess: float) -> Hangi
     surface, where it moves at least 0.7 m a metre), so it converges in a few steps."""
     length = float(guess)
     for _ in range(8):
-        rest = hanging(length, payload_mass, dp)
+        rest = hanging(model, dp, length)
         error = payload_z - rest.payload_z
         if abs(error) < LENGTH_TOLERANCE:
             return rest
@@ -145,28 +142,37 @@ def length_for(payload_z: float, payload_mass: float, dp, guess: float) -> Hangi
     raise RuntimeError(f"no wire length puts the payload at z = {payload_z:g} m (last {length})")
 
 
-def lowering_lengths(depth, start_height, payload_mass, dp) -> tuple[Hanging, Hanging]:
-    """The statics at the start and at the end of a lowering: the wire length that hangs
-    the payload `start_height` [m] above the calm surface, and the one that puts it `depth`
-    [m] below it at rest, with the vessel's heave and heel under its load (`length_for`).
-    ValueError (naming start_height) where the start leaves less than `MIN_WIRE_OUT` out."""
-    highest = hanging(MIN_WIRE_OUT, payload_mass, dp)
+def lowering_lengths(scenario: Scenario, dp: DPController | None = None) -> tuple[Hanging, Hanging]:
+    """The statics at the start and at the end of the scenario's lowering (`plan_of`):
+    the wire length that hangs the payload `start_height` [m] above the calm surface, and
+    the one that puts it `depth` [m] below it at rest, with the vessel's heave and heel
+    under its load (`length_for`), for the scenario's model and `dp` (default
+    `station_keeping_dp`). ValueError (naming start_height) where the start leaves less
+    than `MIN_WIRE_OUT` out."""
+    plan = plan_of(scenario)
+    dp = station_keeping_dp(scenario) if dp is None else dp
+    model = scenario.model
+    depth, start_height = float(plan.depth), float(plan.start_height)
+    highest = hanging(model, dp, MIN_WIRE_OUT)
     _check_start(start_height, highest)
     guess = MIN_WIRE_OUT + (-start_height - highest.payload_z)
-    start = length_for(-float(start_height), payload_mass, dp, guess)
-    target = length_for(float(depth), payload_mass, dp, start.length + start_height + depth)
+    start = length_for(model, dp, -start_height, guess)
+    target = length_for(model, dp, depth, start.length + start_height + depth)
     return start, target
 
 
-def _check_inputs(depth, speed, hold, start_height, payload_mass, hs, tp, heading, seed, dt):
-    """The arguments that need no statics; ValueError naming the argument and its range."""
-    for name, value in (("depth", depth), ("hold", hold), ("start_height", start_height)):
-        ui.number(name, value, low=0.0, low_open=True, unit="m" if name != "hold" else "s")
+def plan_of(scenario: Scenario) -> Lowering:
+    """The scenario's lowering (`Scenario.lowering`; None: `Lowering()`'s defaults)."""
+    return Lowering() if scenario.lowering is None else scenario.lowering
+
+
+def _check_inputs(plan: Lowering, payload_mass: float, dt: float) -> None:
+    """The plan's numbers that need no statics, the payload's mass and the save interval;
+    ValueError naming the value and its range."""
+    for name in ("depth", "hold", "start_height"):
+        unit = "s" if name == "hold" else "m"
+        ui.number(name, getattr(plan, name), low=0.0, low_open=True, unit=unit)
     ui.number("payload_mass", payload_mass, low=0.0, low_open=True, unit="kg")
-    ui.number("hs (significant wave height)", hs, low=0.0, unit="m")
-    ui.number("tp (peak period)", tp, low=0.0, low_open=True, unit="s")
-    ui.number("heading (waves from)", heading, unit="deg")
-    ui.seed("seed", seed)
     ui.number("dt (save interval)", dt, low=0.0, high=MAX_SAVE_INTERVAL, low_open=True, unit="s")
 
 
@@ -190,8 +196,8 @@ def _check_start(start_height, highest: Hanging):
         )
 
 
-def _check_lengths(depth, speed, target: Hanging, payload_mass, winch):
-    """The plan's target length against the drum and drive; ValueError naming the argument."""
+def _check_lengths(model: VesselModel, depth, speed, target: Hanging, winch):
+    """The plan's target length against the drum and drive; ValueError naming the value."""
     capacity = float(winch.capacity)
     if target.length > capacity:
         raise ValueError(
@@ -199,10 +205,11 @@ def _check_lengths(depth, speed, target: Hanging, payload_mass, winch):
             f"capacity {capacity:g} m"
         )
     # The heaviest static pull on the drum: payload and all the wire out, in air.
-    weight = air_weight(payload_mass, target.length)
+    weight = air_weight(model, target.length)
     radius = float(winch.drum_radius)
     pull = min(float(winch.max_torque) / radius, float(winch.max_power) / speed)
     if weight > pull:
+        payload_mass = float(model.wire.payload.mass)
         raise ValueError(
             f"payload_mass {payload_mass:g} kg: the payload and {target.length:.1f} m of wire "
             f"weigh {weight / 1e3:.0f} kN in air, more than the drive holds at {speed:g} m/s "
@@ -210,12 +217,13 @@ def _check_lengths(depth, speed, target: Hanging, payload_mass, winch):
         )
 
 
-def air_weight(payload_mass: float, length: float) -> float:
-    """The static weight in air [N] of the payload and `length` [m] of the reference wire
-    (the reference model's gravity, `constants.GRAVITY`)."""
-    wire = _wire(length, payload_mass)
-    mass = payload_mass + float(wire.density * wire.area) * length
-    return mass * GRAVITY
+def air_weight(model: VesselModel, length: float | None = None) -> float:
+    """The static weight in air [N] of the model's payload and `length` [m] of its wire
+    (default: the wire's own length), in the model's gravity."""
+    wire = model.wire
+    length = float(wire.length) if length is None else length
+    mass = float(wire.payload.mass) + float(wire.density * wire.area) * length
+    return mass * float(model.hydro.g)
 
 
 def _solve_one(model, env, dp, state, ts, crane, tol, solver, winch):
@@ -240,106 +248,104 @@ def _time_grid(duration: float, dt: float) -> tuple[jax.Array, int]:
     return jnp.arange(intervals + 1) * dt, count
 
 
-def _timed_chunks(solve, state, ts, count: int, progress: bool):
-    """(run with NumPy leaves, compile time [s], stepping time [s]) of `solve` over `count`
-    equal chunks of `ts`.
+@dataclass
+class LoweringCase:
+    """A lowering ready to solve (`lowering_case`): the model with the start's wire out
+    (wave kinematics on), the environment, the DP, the crane drives, the winch's loop
+    (drum, drive, controller and payout plan), the initial state (the winch at rest), the
+    statics at the start and at depth, and the slack-sling line [N]."""
 
-    The compile is timed apart: the same program over one chunk's times shrunk a
-    millionfold (same shapes; one tiny step a save interval), so every chunk after it is
-    stepping only, whichever phase of the lowering it holds."""
-    length = (ts.shape[0] - 1) // count
-    if progress:
-        print("compiling the lowering's solve …", file=sys.stderr, flush=True)
-    tick = time.perf_counter()
-    jax.block_until_ready(solve(state, ts[: length + 1] * 1e-6))
-    compile_time = time.perf_counter() - tick
-    times = []
-    run = run_in_chunks(
-        solve, state, ts, progress=progress, most=count, least_length=length, timings=times
-    )
-    return jax.tree_util.tree_map(np.asarray, run), compile_time, float(sum(times))
+    plan: Lowering
+    model: VesselModel
+    environment: Environment
+    dp: DPController
+    crane: CraneController
+    loop: WinchLoop
+    state: ClosedLoopState
+    start: Hanging
+    target: Hanging
+    slack_limit_n: float
 
 
-def run_lowering(
-    depth: float = 50.0,
-    speed: float = 0.5,
-    ahc: bool = True,
-    hs: float = 1.5,
-    tp: float = 8.0,
-    heading: float = 0.0,
-    payload_mass: float = 100e3,
-    seed: int = 0,
-    hold: float = 120.0,
-    start_height: float = 5.0,
-    dt: float = 0.5,
-    progress: bool = True,
-    winch: WinchParams | None = None,
-    gains: WinchGains | None = None,
-    rtol: float = 3e-4,
-    atol: float = 3e-4,
-    wind_speed: float | None = None,
-    wind_from_deg: float | None = None,
-    wind_feedforward: bool = True,
-    gusts: bool = True,
-) -> LoweringResult:
-    """Lower the reference payload to `depth` and hold it; returns the run and summary.
+def lowering_case(scenario: Scenario) -> LoweringCase:
+    """The scenario's lowering (`plan_of`) set up: its checks first (ValueError naming the
+    value), then the statics of the start and target lengths (`lowering_lengths`) and the
+    closed loop at the start.
 
-    depth: the payload's set depth below the calm surface [m] (> 0). speed: the payout
-    speed [m/s] (0 < speed ≤ the drive's `max_line_speed`). ahc: heave compensation on
-    (the gains' `compensation`, 1 by default) or off (0). hs [m], tp [s]: the JONSWAP sea;
-    heading: the direction the waves come from [deg, compass]; seed: its phases.
-    payload_mass: the steel payload's dry mass [kg] (> 0). hold [s] (> 0): the time at
-    depth after the settle. start_height [m] (> 0): the payload's height above the calm
-    surface at the start. dt: the save interval [s] (in (0, 1]). progress: a progress bar.
-    winch: the drum and drive (default `WinchParams()`); gains: the winch controller
-    (default `WinchGains()`). rtol, atol: the solver's tolerances (as the case study's).
-    wind_speed: the NPD wind's mean speed at 10 m [m/s] (None: no wind), from
-    `wind_from_deg` (compass; default where the waves come from), with its gusts unless
-    `gusts` is False; wind_feedforward: the DP feeds the anemometer's wind forward.
-
-    The run lasts the payout (distance / speed), `SETTLE` s and `hold` s, rounded up to
-    whole chunks of the solve. ValueError naming the argument for a bad input, among them
-    a depth that needs more wire than the drum holds.
+    The DP holds the scenario's start (`station_keeping_dp`); the crane drives are the
+    case study's, tuned on the unloaded vessel's static pose; the winch is the plan's
+    (None: `WinchParams()`), its controller the plan's gains (None: `WinchGains()`), with
+    the heave compensation off unless `ahc`.
     """
-    _check_inputs(depth, speed, hold, start_height, payload_mass, hs, tp, heading, seed, dt)
-    check_wind(wind_speed, wind_from_deg)
-    winch = WinchParams() if winch is None else winch
-    gains = WinchGains() if gains is None else gains
-    _check_winch(winch, gains, speed)
-    depth, speed, hold = float(depth), float(speed), float(hold)
-    if not ahc:
+    plan = plan_of(scenario)
+    if scenario.model.wire is None:
+        raise ValueError("a lowering needs the scenario's wire and payload (model.wire is None)")
+    _check_inputs(plan, float(scenario.model.wire.payload.mass), scenario.solver.dt)
+    check_wind(scenario)
+    winch = WinchParams() if plan.winch is None else plan.winch
+    gains = WinchGains() if plan.gains is None else plan.gains
+    _check_winch(winch, gains, plan.speed)
+    if not plan.ahc:
         gains = eqx.tree_at(lambda g: g.compensation, gains, jnp.zeros(()))
-    dp = default_dp_controller(tp=tp, wind_feedforward=wind_feedforward and wind_speed is not None)
+    dp = station_keeping_dp(scenario)
+    start, target = lowering_lengths(scenario, dp)
+    _check_lengths(scenario.model, float(plan.depth), float(plan.speed), target, winch)
 
-    start, target = lowering_lengths(depth, start_height, payload_mass, dp)
-    _check_lengths(depth, speed, target, payload_mass, winch)
-
-    model = reference_model(wire=_wire(start.length, payload_mass))
+    model = with_wire_length(scenario.model, start.length)
     # The crane gains as the case study's: tuned on the unloaded vessel's static pose.
-    q_unloaded = initial_closed_loop_state(reference_model(wire=reference_wire(attached=0.0)), dp).q
+    q_unloaded = initial_closed_loop_state(scenario.case(False), dp).q
     crane = default_crane_controller(model.multibody, q_unloaded[6:])
-    loop = WinchLoop(winch, gains, PayoutPlan(target.length, speed))
-    env = reference_environment(seed, hs, tp, heading, wind_speed, wind_from_deg, gusts)
+    loop = WinchLoop(winch, gains, PayoutPlan(target.length, float(plan.speed)))
+    env = scenario.environment()
     # The feed-forward's anemometer filter starts on the reading at t = 0.
     state = initial_closed_loop_state(model, dp, None, crane, env=env)
     state = with_winch_at_rest(model, state, loop)
+    slack = SLACK_FRACTION * air_weight(model, target.length)
+    return LoweringCase(plan, model, env, dp, crane, loop, state, start, target, slack)
+
+
+def run_lowering(scenario: Scenario, progress: bool = True) -> LoweringResult:
+    """Lower the scenario's payload to its plan's depth and hold it (`scenario.lowering`,
+    a `vesselsim.scenario.Lowering`; set up by `lowering_case`); returns the run and
+    summary.
+
+    The plan: depth, the payload's set depth below the calm surface [m] (> 0); speed, the
+    payout speed [m/s] (0 < speed ≤ the drive's `max_line_speed`); ahc, heave compensation
+    on (the gains' `compensation`, 1 by default) or off (0); hold [s] (> 0), the time at
+    depth after the settle; start_height [m] (> 0), the payload's height above the calm
+    surface at the start; winch and gains. The payload and wire are the scenario's model's
+    (its length replaced by the plan's), the sea, current and wind its environment, the
+    save interval (in (0, 1] s) and tolerances its solver's. progress: a progress bar.
+
+    The run lasts the payout (distance / speed), `SETTLE` s and `hold` s, rounded up to
+    whole chunks of the solve. ValueError naming the value for a bad input, among them a
+    depth that needs more wire than the drum holds.
+    """
+    case = lowering_case(scenario)
+    plan, start, target = case.plan, case.start, case.target
+    depth, speed, hold = float(plan.depth), float(plan.speed), float(plan.hold)
+    rtol, atol, dt = scenario.solver.rtol, scenario.solver.atol, scenario.solver.dt
 
     lowered = (target.length - start.length) / speed
     ts, count = _time_grid(lowered + SETTLE + hold, dt)
     duration = float(ts[-1])
     tol = jnp.asarray([rtol, atol])
-    solver = default_solver(model)
-    model, env, dp, state, crane, loop = canonical((model, env, dp, state, crane, loop))
-    # Committed to the device as every later chunk's state is (a chunk's output): an
-    # exported program recompiles for a leaf whose placement changes between calls, and
-    # the winch's states, made op by op, start uncommitted.
-    state = jax.device_put(state, jax.devices()[0])
+    solver = default_solver(case.model)
+    model, env, dp, state, crane, loop = canonical(
+        (case.model, case.environment, case.dp, case.state, case.crane, case.loop)
+    )
 
     def solve(s, t):
         return _solve(model, env, dp, s, t, crane, tol, solver, loop)
 
-    run, compile_time, stepping = _timed_chunks(solve, state, ts, count, progress)
+    length = (ts.shape[0] - 1) // count
+    timed = timed_chunks(
+        solve, state, ts, most=count, least_length=length, progress=progress,
+        label="the lowering's solve",
+    )  # fmt: skip
+    run, compile_time, stepping = timed.run, timed.compile_time_s, timed.stepping_time_s
 
+    winch = case.loop.params
     info = dict(
         initial_length_m=start.length,
         target_length_m=target.length,
@@ -347,26 +353,27 @@ def run_lowering(
         hold_start_s=lowered + SETTLE,
         duration_s=duration,
         save_interval_s=float(dt),
-        start_height_m=float(start_height),
+        start_height_m=float(plan.start_height),
         drum_radius_m=float(winch.drum_radius),
         static_tension_n=target.tension,
-        slack_limit_n=SLACK_FRACTION * air_weight(payload_mass, target.length),
+        slack_limit_n=case.slack_limit_n,
     )
-    wind = wind_parameters(wind_speed, wind_from_deg, heading, dp, gusts)
+    wind = wind_parameters(scenario, case.dp)
     info.update(wind)
     summary = summarise(run, depth, speed, info)
+    sea = scenario.sea
     summary.update(
         depth_m=depth,
         speed_m_s=speed,
-        ahc=bool(ahc),
-        hs_m=float(hs),
-        tp_s=float(tp),
-        heading_deg=float(heading),
+        ahc=bool(plan.ahc),
+        hs_m=float(sea.hs),
+        tp_s=float(sea.tp),
+        heading_deg=float(sea.waves_from_deg),
         **wind,
-        payload_mass_kg=float(payload_mass),
-        seed=int(seed),
+        payload_mass_kg=float(case.model.wire.payload.mass),
+        seed=int(sea.seed),
         hold_s=hold,
-        start_height_m=float(start_height),
+        start_height_m=float(plan.start_height),
         initial_length_m=start.length,
         target_length_m=target.length,
         duration_s=duration,
@@ -379,10 +386,10 @@ def run_lowering(
         backend=jax.default_backend(),
         cpu=cpu_name(),
     )
-    summary["validity"] = validity.sea_entries(hs, tp, SEA_GAMMA) + validity.run_entries(
-        run, model.hydro.hull
+    summary["validity"] = validity.sea_entries(sea.hs, sea.tp, sea.gamma) + validity.run_entries(
+        run, case.model.hydro.hull
     )
-    return LoweringResult(run, summary, info)
+    return LoweringResult(run, summary, info, scenario)
 
 
 def summarise(run: ClosedLoopRun, depth: float, speed: float, info: dict) -> dict:
@@ -396,7 +403,7 @@ def summarise(run: ClosedLoopRun, depth: float, speed: float, info: dict) -> dic
     dynamic_amplification: the run's maximum tension over the static tension at depth;
     hold_dynamic_amplification: the same of the hold's maximum.
     slack_events: how often the top tension falls below the slack line. With a wind, its
-    mean and peak speed and mean force over the hold (`case_study.wind_statistics`).
+    mean and peak speed and mean force over the hold (`common.wind_statistics`).
     """
     t = np.asarray(run.t)
     tension = np.asarray(run.signals.tension)[:, 0]

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..user_input import replaced_folder
+from ..user_input import replaced_folder, write_file_atomically
 from .figures import figure_wind, has_wind, pyplot
-from .io import _attr, _format_value, _jsonable, _markdown_table, _write_text_atomic
+from .io import format_value, jsonable, markdown_table, netcdf_attribute
 
 TITLE = "vesselsim lowering: a payload lowered through the splash zone by the crane's winch"
 CONVENTIONS = (
@@ -129,12 +129,12 @@ def to_dataset(result):
     }
     coords = {"time": ("time", np.asarray(result.run.t, dtype=float), {"units": "s"})}
     scalars = {k: v for k, v in result.summary.items() if not isinstance(v, list | dict)}
-    attrs = {k: _attr(v) for k, v in scalars.items()}
+    attrs = {k: netcdf_attribute(v) for k, v in scalars.items()}
     attrs.update(
         title=TITLE,
         conventions=CONVENTIONS,
-        summary_json=json.dumps(_jsonable(result.summary)),
-        plan_json=json.dumps(_jsonable(result.info)),
+        summary_json=json.dumps(jsonable(result.summary)),
+        plan_json=json.dumps(jsonable(result.info)),
     )
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
@@ -249,7 +249,7 @@ def write_figures(result, out_dir) -> dict[str, Path]:
 def summary_rows(summary: dict) -> list[list[str]]:
     """[metric, value, unit] of every scalar entry of the summary."""
     return [
-        [k, _format_value(v), unit_of(k)]
+        [k, format_value(v), unit_of(k)]
         for k, v in summary.items()
         if not isinstance(v, list | dict)
     ]
@@ -282,7 +282,7 @@ TABLE = (
 
 def format_table(summary: dict, keys=TABLE) -> str:
     """Plain-text table of the summary's `keys`: metric, value, unit, aligned."""
-    rows = [[k, _format_value(summary[k]), unit_of(k)] for k in keys if k in summary]
+    rows = [[k, format_value(summary[k]), unit_of(k)] for k in keys if k in summary]
     width = [max(len(r[i]) for r in rows) for i in range(3)]
     return "\n".join(
         f"  {k.ljust(width[0])}  {v.rjust(width[1])}  {u}".rstrip() for k, v, u in rows
@@ -315,7 +315,7 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
         "10 % of the static weight in air of the payload and the wire out (DNV-RP-H103's "
         "slack-sling criterion: the minimum tension stays above it).",
         "",
-        _markdown_table(["metric", "value", "unit"], summary_rows(s)),
+        markdown_table(["metric", "value", "unit"], summary_rows(s)),
         "",
         "## Figures",
         "",
@@ -330,7 +330,7 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
         for e in s.get("validity", [])
     ]
     lines.append("")
-    return _write_text_atomic(out / "report.md", "\n".join(lines))
+    return write_file_atomically(out / "report.md", "\n".join(lines))
 
 
 def write_lowering(result, out_dir) -> dict[str, Path]:
@@ -343,7 +343,7 @@ def write_lowering(result, out_dir) -> dict[str, Path]:
     with replaced_folder("out_dir", out) as tmp:
         to_dataset(result).to_netcdf(tmp / "results.nc", engine="h5netcdf")
         (tmp / "summary.json").write_text(
-            json.dumps(_jsonable(result.summary), indent=2) + "\n", encoding="utf-8"
+            json.dumps(jsonable(result.summary), indent=2) + "\n", encoding="utf-8"
         )
         paths = dict(write_figures(result, tmp))
         paths["report"] = write_report(result, paths, tmp)

@@ -21,9 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..constants import GRAVITY
 from ..hydro.hull import BoxHull
-from ..hydro.sea import sea_validity, steepness_limit
+from ..hydro.sea import sea_validity, steepness, steepness_limit
 
 #: Largest horizontal speed of the low-speed DP model [m/s] (about 4 knots).
 SPEED_LIMIT = 2.0
@@ -49,7 +48,7 @@ def sea_entries(hs: float, tp: float, gamma: float) -> list[dict]:
     """One `sea` entry (value: the steepness S_p, limit: its breaking limit): ok, or every
     way the sea leaves the range, joined."""
     issues = sea_validity(hs, tp, gamma)
-    steep = 2.0 * np.pi * hs / (GRAVITY * tp**2)
+    steep = steepness(hs, tp)
     message = "; ".join(issues) if issues else "the sea state is inside the range of linear waves"
     return [_entry("sea", not issues, steep, steepness_limit(tp), "-", message)]
 

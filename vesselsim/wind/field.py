@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .._validation import check_finite, check_nonnegative, is_concrete
+from ..validation import check_finite, check_nonnegative, is_concrete
 from .spectrum import REFERENCE_HEIGHT, npd_profile, npd_spectrum
 
 #: Default gust band [Hz]: periods from an hour (the NPD mean's averaging time) down to 2 s.
@@ -95,7 +95,8 @@ def wind_field(
             into [0, 2π).
         key: JAX PRNG key (frequencies and phases); `vmap` over keys batches gusts.
         n_components: K >= 1 gust harmonics, a Python int (it fixes shapes).
-        frequency_min, frequency_max: the gust band [Hz], 0 < min < max.
+        frequency_min: the gust band's lower end [Hz], 0 < frequency_min < frequency_max.
+        frequency_max: the gust band's upper end [Hz].
         gusts: False for a steady wind (the amplitudes are zero, the shapes the same).
 
     Raises:

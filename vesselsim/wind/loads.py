@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from .. import _validation as check
+from .. import validation as check
 
 #: Air density [kg/m³] at 15 °C (DNV-RP-C205 §2.3.5).
 RHO_AIR = 1.226
