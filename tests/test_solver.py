@@ -55,26 +55,6 @@ def _setup(wire):
     return model, env, ctrl, crane, state, loop
 
 
-@pytest.mark.parametrize("wire", [True, False], ids=["loaded", "no wire"])
-def test_split_sums_to_the_whole_field(wire):
-    *_, state, loop = _setup(wire)
-    coupling = imex.port_coupling(loop, state.q)
-    thrust = dp_command(loop, 7.0, state).thrust
-    parts = jax.tree_util.tree_map(
-        jnp.add,
-        closed_loop_explicit_field(7.0, state, loop),
-        imex.stiff_field(loop, state, coupling, thrust),
-    )
-    whole = closed_loop_vector_field(7.0, state, loop)
-    a = jax.flatten_util.ravel_pytree(parts)[0]
-    b = jax.flatten_util.ravel_pytree(whole)[0]
-    np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9 * float(jnp.max(jnp.abs(b))))
-    # The implicit part is not empty: the drives' damping and the thrusters are in it.
-    stiff = imex.stiff_field(loop, state, coupling, thrust)
-    assert float(jnp.max(jnp.abs(stiff.p[6:]))) > 0.0
-    assert float(jnp.max(jnp.abs(stiff.duct_speed))) > 0.0
-
-
 def _winch_setup():
     """The loaded loop with a winch paying out, at a random state (as `_setup`)."""
     model, env, ctrl, crane, state, loop = _setup(True)
@@ -92,9 +72,10 @@ def _winch_setup():
 @pytest.mark.parametrize("case", ["loaded", "no wire", "winch"])
 def test_the_split_is_one_definition_of_the_stiff_terms(case):
     """On a random state: the explicit field plus the model's stiff field (the stiff terms
-    through the port step's Jᵀ) is the whole field; the solver's stiff field (the same
-    terms through its port maps Γ, Σ) is the model's; the stiff rates sit in the stiff
-    blocks alone; and the explicit field has no stiff rates left."""
+    through the port step's Jᵀ) is the whole field, and so is the explicit field plus the
+    solver's stiff field (the same terms through its port maps Γ, Σ); the stiff rates sit
+    in the stiff blocks alone, the implicit part is not empty (the drives' damping and the
+    thrusters are in it); and the explicit field has no stiff rates left."""
     if case == "winch":
         state, loop = _winch_setup()
     else:
@@ -118,6 +99,10 @@ def test_the_split_is_one_definition_of_the_stiff_terms(case):
     np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9 * float(jnp.max(jnp.abs(b))))
     c = ravel(solver_stiff)
     np.testing.assert_allclose(c, ravel(stiff), rtol=1e-10, atol=1e-9 * float(jnp.max(jnp.abs(c))))
+    parts = ravel(jax.tree_util.tree_map(jnp.add, explicit, solver_stiff))
+    np.testing.assert_allclose(parts, b, rtol=1e-10, atol=1e-9 * float(jnp.max(jnp.abs(b))))
+    assert float(jnp.max(jnp.abs(solver_stiff.p[6:]))) > 0.0
+    assert float(jnp.max(jnp.abs(solver_stiff.duct_speed))) > 0.0
     for name in ClosedLoopState.__dataclass_fields__:
         block = getattr(stiff, name)
         if name not in STIFF_BLOCKS and block is not None:
