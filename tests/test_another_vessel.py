@@ -165,6 +165,9 @@ def test_wind_on_the_hull_and_two_crane_members(scenario, dp):
     np.testing.assert_allclose(crane[:, 1], expected, rtol=1e-9)
 
 
+# Its own compile for a loop the case study below also runs (loaded, four thrusters, two
+# joints): slow, with its energy and wire checks repeated on the case study's loaded run.
+@pytest.mark.slow
 def test_closed_loop_holds_station(scenario, closed_loop):
     state0, run = closed_loop
     assert int(run.result._value) == 0  # diffrax's successful
@@ -236,8 +239,18 @@ def test_case_study_of_another_vessel(case_study):
     # The load heels her to port; the unloaded crane barely.
     assert summary["loaded"]["roll_mean_deg"] < -0.5
     assert abs(summary["unloaded"]["roll_mean_deg"]) < 0.5
-    assert summary["loaded"]["tension_mean_kn"] == pytest.approx(427.0, rel=0.05)
+    # The wire carries the payload's submerged weight (its own adds under 1 %).
+    payload = result.scenario.model.wire.payload
+    weight = float(payload.mass - RHO_WATER * payload.volume) * GRAVITY
+    assert 1e3 * summary["loaded"]["tension_mean_kn"] == pytest.approx(weight, rel=0.05)
     assert result.info["wind_feedforward"] and result.info["wind_speed_m_s"] == 10.0
+    # Energy is the integral of Σ |P_i|, and positive.
+    run = result.runs["loaded"]
+    energy = np.asarray(run.state.energy)
+    assert energy[-1] > 0 and np.all(np.diff(energy) >= 0)
+    power = np.sum(np.abs(np.asarray(run.signals.power)), axis=1)
+    integral = np.sum(0.5 * (power[1:] + power[:-1]) * DT)
+    np.testing.assert_allclose(energy[-1], integral, rtol=0.05)
 
 
 def test_case_study_files_name_four_thrusters_and_two_joints(case_study):

@@ -15,5 +15,6 @@
   standard errors, from simulated or measured (CSV, NetCDF) data.
 - `tuning.monte_carlo`: batched sea-state studies, operability table and heat-map.
 
-Each script is importable and runs as `python -m tuning.<name> --help`.
+Each workflow is a `vesselsim` subcommand (`vesselsim tune-dp --help`, …, through the
+entry points of `tuning.commands`) and also runs as `python -m tuning.<name> --help`.
 """

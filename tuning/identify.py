@@ -39,7 +39,7 @@ Positive parameters are fitted as logarithms. Standard errors come from the Gaus
 covariance s² (JᵀJ)⁻¹ at the optimum, s² = RSS / (n − p), mapped to physical units by the
 delta method.
 
-Run: python -m tuning.identify --help
+Run: vesselsim identify --help
 """
 
 from __future__ import annotations

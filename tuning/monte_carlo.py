@@ -34,7 +34,7 @@ done, but shares out the per-step overhead that bounds one member's solve on CPU
 fails is flagged with its reason and the others go on; a killed worker's members are run
 again by Dask.
 
-Run: python -m tuning.monte_carlo --out results/monte-carlo  (--help for the grid)
+Run: vesselsim monte-carlo --out results/monte-carlo  (--help for the grid)
 """
 
 from __future__ import annotations

@@ -5,14 +5,14 @@ members' solves are single-threaded; one worker a CPU is what the local cluster 
 too), prints the scheduler's address, and keeps the scheduler up until interrupted. The
 workflows then run on it with `--scheduler ADDRESS`:
 
-    python -m tuning.slurm --jobs 32 --queue normal --account myproject &
-    python -m tuning.monte_carlo --scheduler tcp://10.1.2.3:8786 --out results/mc
+    vesselsim slurm --jobs 32 --queue normal --account myproject &
+    vesselsim monte-carlo --scheduler tcp://10.1.2.3:8786 --out results/mc
 
 `--dry-run` prints the job script it would submit and exits: check it before the first
 real run. Each job activates the virtual environment of `--venv` (this one by default),
 which must be on a file system the compute nodes see.
 
-Run: python -m tuning.slurm --help
+Run: vesselsim slurm --help
 """
 
 from __future__ import annotations

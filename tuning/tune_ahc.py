@@ -57,7 +57,7 @@ the washout leaves about 1/(ω T_h) of the tip's heave in the payload's (2 % at 
 ω = 0.79 rad/s: the largest part of the default's residual), so on any window shorter
 than the draught drift T_h is there for, the descent only lengthens it.
 
-Run: python -m tuning.tune_ahc --iterations 10 --seeds 0 1 --hs 1.5 --tp 8 --heading 0 90
+Run: vesselsim tune-ahc --iterations 10 --seeds 0 1 --hs 1.5 --tp 8 --heading 0 90
     --out results/tuning/ahc
 It writes winch_gains.json (`vesselsim.control.design.load_winch_gains` reads it),
 history.csv and history.png into --out.

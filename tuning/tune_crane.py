@@ -23,7 +23,7 @@ divergence guard and the held-out comparison are `tuning.descent`'s. The vessel,
 load, sea and current are the scenario's (`vesselsim.scenario.Scenario`; the paper's:
 `vesselsim.reference.reference_scenario()`).
 
-Run: python -m tuning.tune_crane --out results/tuning/crane_gains.json
+Run: vesselsim tune-crane --out results/tuning/crane_gains.json
 Then: vesselsim case-study --crane-gains results/tuning/crane_gains.json
 """
 

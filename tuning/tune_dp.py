@@ -7,7 +7,7 @@ unconstrained θ of `tuning.design`, so every step gives positive, stable gains.
 whose cost or gradient is not finite, or whose closed loop failed, is reported and
 undone, the step size halved, and the last good gains kept.
 
-Run: python -m tuning.tune_dp --mode unloaded --out results/tuning/dp_unloaded.json
+Run: vesselsim tune-dp --mode unloaded --out results/tuning/dp_unloaded.json
 Then: vesselsim case-study --gains results/tuning/dp_unloaded.json
 """
 

@@ -20,7 +20,7 @@ Two designs, one file format (`save_design` / `load_design`):
 
 The winch controller's `WinchGains` (`vesselsim.control.winch`) are already physical
 numbers, one scalar each: `save_winch_gains` / `load_winch_gains` write and read them in
-the same kind of file (from `python -m tuning.tune_ahc`), in SI units, their ranges those
+the same kind of file (from `vesselsim tune-ahc`), in SI units, their ranges those
 of `WinchGains` and `WINCH_GAINS_MAX`.
 """
 
