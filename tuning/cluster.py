@@ -141,24 +141,7 @@ def pin_process(cpus: set[int]) -> None:
             os.sched_setaffinity(int(tid), cpus)
 
 
-def workers_argument(name: str, value) -> int:
-    """--workers: an integer in [1, the CPUs this process may use]."""
-    from vesselsim.user_input import integer
-
-    return integer(name, value, low=1, high=len(available_cpus()))
-
-
 _ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://[^\s/]+(:\d+)?/?$|^[^\s:/]+:\d+$")
-
-
-def scheduler_argument(name: str, value: str) -> str:
-    """--scheduler: a Dask address, `tcp://host:port` (or `host:port`)."""
-    text = str(value).strip()
-    if not _ADDRESS.match(text):
-        raise ValueError(
-            f"{name} must be a Dask scheduler address such as tcp://10.0.0.5:8786, got {value!r}"
-        )
-    return text
 
 
 def local_cluster(workers: int, cache_dir: str | None = None):
@@ -252,35 +235,6 @@ def cluster_client(
 def worker_count(client) -> int:
     """The workers the client's scheduler has now."""
     return len(client.scheduler_info(n_workers=-1)["workers"])
-
-
-def add_cluster_arguments(parser) -> None:
-    """--workers N and --scheduler ADDRESS, mutually exclusive."""
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help=f"local worker processes, one CPU each, in [1, {len(available_cpus())}] "
-        "(the CPUs this process may use)",
-    )
-    group.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://host:port) "
-        "instead of a local one",
-    )
-
-
-def cluster_arguments(args) -> tuple[int | None, str | None]:
-    """(--workers, --scheduler) of `add_cluster_arguments`, checked (ValueError naming
-    the option); both None: run in this process."""
-    workers = None if args.workers is None else workers_argument("--workers", args.workers)
-    scheduler = (
-        None if args.scheduler is None else scheduler_argument("--scheduler", args.scheduler)
-    )
-    return workers, scheduler
 
 
 @contextlib.contextmanager
