@@ -51,7 +51,7 @@ from vesselsim.control.reference_filter import StepSchedule
 from vesselsim.hydro.hull import BoxHull
 from vesselsim.hydro.model import Hydrodynamics
 from vesselsim.hydro.waves import box_bottom_grid
-from vesselsim.multibody import Link, Multibody, RigidBody
+from vesselsim.multibody import Link, Multibody, RigidBody, cylinder_inertia
 from vesselsim.scenario import Layout, Scenario, Sea
 from vesselsim.system import VesselModel
 from vesselsim.thrusters import ThrusterParams, duct_fluid_mass
@@ -87,13 +87,6 @@ SEA = Sea(hs=1.0, tp=7.0, waves_from_deg=20.0, seed=1, gamma=3.3, components=30)
 CURRENT = (0.0, -0.15, 0.0)  # m/s NED: flowing west
 
 
-def _cylinder_inertia(mass: float, length: float, radius: float, axis: int) -> np.ndarray:
-    """Inertia [kg·m²] about the CG of a solid cylinder along `axis` (0, 1, 2)."""
-    inertia = np.full(3, mass * (3.0 * radius**2 + length**2) / 12.0)
-    inertia[axis] = 0.5 * mass * radius**2
-    return np.diag(inertia)
-
-
 def vessel_body() -> RigidBody:
     """The hull as a rigid body: 8 100 t, CG at KG 5.5 m, radii 0.35 B, 0.25 L, 0.25 L."""
     radii = np.array([0.35 * BEAM, 0.25 * LENGTH, 0.25 * LENGTH])
@@ -108,7 +101,7 @@ def crane_links() -> tuple[Link, Link]:
         offset=CRANE_BASE,
         mass=PEDESTAL_MASS,
         cg=[0.0, 0.0, -PEDESTAL_HEIGHT / 2],
-        inertia=_cylinder_inertia(PEDESTAL_MASS, PEDESTAL_HEIGHT, PEDESTAL_RADIUS, axis=2),
+        inertia=cylinder_inertia(PEDESTAL_MASS, PEDESTAL_HEIGHT, PEDESTAL_RADIUS, axis=2),
         name="pedestal",
     )
     boom = Link(
@@ -117,7 +110,7 @@ def crane_links() -> tuple[Link, Link]:
         offset=[0.0, 0.0, -PEDESTAL_HEIGHT],
         mass=BOOM_MASS,
         cg=[BOOM_LENGTH / 2, 0.0, 0.0],
-        inertia=_cylinder_inertia(BOOM_MASS, BOOM_LENGTH, BOOM_RADIUS, axis=0),
+        inertia=cylinder_inertia(BOOM_MASS, BOOM_LENGTH, BOOM_RADIUS, axis=0),
         name="boom",
     )
     return pedestal, boom

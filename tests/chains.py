@@ -3,7 +3,8 @@
 import numpy as np
 
 from vesselsim import Link, Multibody, RigidBody
-from vesselsim.reference import cylinder_inertia, reference_vessel
+from vesselsim.multibody import cylinder_inertia
+from vesselsim.reference import reference_vessel
 
 
 def random_spd(rng, scale):

@@ -535,3 +535,11 @@ def inertial_momentum(mb: Multibody, q, omega) -> tuple[Array, Array]:
     rot = rotation(q[3:6])
     lin_n = rot @ p[0:3]
     return lin_n, rot @ p[3:6] + jnp.cross(q[0:3], lin_n)
+
+
+def cylinder_inertia(mass: float, length: float, radius: float, axis: int) -> np.ndarray:
+    """Inertia [kg·m²] about the CG of a solid cylinder whose long axis is `axis` (0, 1, 2)."""
+    transverse = mass * (3.0 * radius**2 + length**2) / 12.0
+    inertia = np.full(3, transverse)
+    inertia[axis] = 0.5 * mass * radius**2
+    return np.diag(inertia)

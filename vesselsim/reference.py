@@ -20,7 +20,7 @@ from .hydro.hull import BoxHull
 from .hydro.model import Environment, Hydrodynamics
 from .hydro.sea import sea_state
 from .hydro.waves import box_bottom_grid, wetted_box
-from .multibody import Link, Multibody, RigidBody
+from .multibody import Link, Multibody, RigidBody, cylinder_inertia
 from .scenario import (
     WIND_KEY_SALT,
     Layout,
@@ -57,14 +57,6 @@ BOOM_LENGTH, BOOM_MASS = 15.0, 6e3
 JIB_LENGTH, JIB_MASS = 10.0, 3e3
 LINK_RADIUS = 0.5  # m, solid-cylinder inertia
 CRANE_ANGLES_DEG = (90.0, 30.0, 30.0)  # slew, luff, jib: initial = reference
-
-
-def cylinder_inertia(mass: float, length: float, radius: float, axis: int) -> np.ndarray:
-    """Inertia [kg·m²] about the CG of a solid cylinder whose long axis is `axis` (0, 1, 2)."""
-    transverse = mass * (3.0 * radius**2 + length**2) / 12.0
-    inertia = np.full(3, transverse)
-    inertia[axis] = 0.5 * mass * radius**2
-    return np.diag(inertia)
 
 
 def reference_vessel() -> RigidBody:
