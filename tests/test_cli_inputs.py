@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from vesselsim import cli
+from vesselsim import cli, outputs
 from vesselsim import user_input as ui
 from vesselsim.hydro.sea import (
     OMEGA_MAX,
@@ -72,7 +72,7 @@ COMMON = [
     (["--tp", "0"], "--tp"),
     (["--tp", "-8"], "--tp"),
     (["--tp", "inf"], "--tp"),
-    (["--tp", "0.1"], "Tp 0.1 s"),
+    (["--tp", "1.1"], "Tp 1.1 s"),
     (["--tp", "100"], "Tp 100 s"),
     (["--hs", "30"], "too steep"),
     (["--heading", "nan"], "--waves-from"),
@@ -186,7 +186,9 @@ def test_sigint_during_a_slow_solve_ends_the_process_within_5_s(tmp_path):
     """The Hs 30 m run (forced past the steepness check) crawls; SIGINT while its compiled
     solve runs must still end the process at once, with exit 130 and no partial files."""
     out = tmp_path / "h30"
-    env = dict(os.environ, VESSELSIM_CACHE_DIR=str(tmp_path / "cache"))
+    # The tests' shared compilation cache: the case study's programs, where another test
+    # compiled them first, load instead of compiling again.
+    env = dict(os.environ)
     argv = ["case-study", "--hs", "30", "--force", "--duration", "20", "--out", str(out)]
     proc = subprocess.Popen(
         [sys.executable, "-m", "vesselsim", *argv],
@@ -212,8 +214,9 @@ def test_sigint_during_a_slow_solve_ends_the_process_within_5_s(tmp_path):
     rest = proc.stderr.read()
     assert proc.returncode == ui.EXIT_INTERRUPTED
     assert took < 5.0
-    assert b"vesselsim: interrupted" in seen + rest and b"Traceback" not in seen + rest
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
+    assert b"vesselsim case-study: interrupted (SIGINT)" in seen + rest
+    assert b"Traceback" not in seen + rest
+    assert list(tmp_path.iterdir()) == []  # no partial folder, no lock left beside --out
 
 
 # --- The sea state's range of validity -----------------------------------------------------
@@ -249,11 +252,11 @@ def test_forced_sea_prints_its_warning(monkeypatch, capsys, tmp_path):
         raise SimulationError("stopped here")
 
     monkeypatch.setattr(case_study, "run_case_study", run)
-    argv = ["case-study", "--tp", "0.1", "--force", "--duration", "20", "--out", str(tmp_path)]
+    argv = ["case-study", "--tp", "1.1", "--force", "--duration", "20", "--out", str(tmp_path)]
     code = ui.run_command("vesselsim", cli.main, argv)
     err = capsys.readouterr().err
     assert seen and code == ui.EXIT_SOLVE
-    assert "vesselsim: warning: Tp 0.1 s lies outside the discretised band" in err
+    assert "vesselsim: warning: Tp 1.1 s lies outside the discretised band" in err
 
 
 # --- Output folders --------------------------------------------------------------------------
@@ -261,29 +264,33 @@ def test_forced_sea_prints_its_warning(monkeypatch, capsys, tmp_path):
 
 def test_replaced_folder_swaps_the_whole_set_and_keeps_it_on_failure(tmp_path):
     out = tmp_path / "out"
-    with ui.replaced_folder("--out", out) as tmp:
+    with outputs.replaced_folder("--out", out) as tmp:
         (tmp / "summary.json").write_text("1")
         (tmp / "fig18_differences.png").write_bytes(b"png")
-    assert ui.written_files(out) == ["fig18_differences.png", "summary.json"]
-    with pytest.raises(RuntimeError), ui.replaced_folder("--out", out) as tmp:
+    assert outputs.written_files(out) == ["fig18_differences.png", "summary.json"]
+    with pytest.raises(RuntimeError), outputs.replaced_folder("--out", out) as tmp:
         (tmp / "summary.json").write_text("2")
         raise RuntimeError("the run failed")
     assert (out / "summary.json").read_text() == "1"  # the earlier set, whole
-    with ui.replaced_folder("--out", out) as tmp:
+    with outputs.replaced_folder("--out", out) as tmp:
         (tmp / "summary.json").write_text("3")
     assert sorted(p.name for p in out.iterdir()) == [".vesselsim-outputs", "summary.json"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary left
+    # No temporary left, and no lock: the folder was claimed for each write only.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
-def test_an_earlier_releases_output_folder_is_replaced_and_a_foreign_one_refused(tmp_path):
+def test_a_folder_without_a_manifest_is_the_users_even_with_a_runs_file_names(tmp_path):
     old = tmp_path / "old"
     old.mkdir()
     for name in ("results.nc", "summary.json", "report.md", "fig20_tension.png"):
-        (old / name).write_text("from a run without a manifest")
-    assert ui.check_replaceable("--out", old) == old
+        (old / name).write_text("the user's, under a run's names")
+    with pytest.raises(ValueError, match="holds 4 files that no vesselsim run wrote"):
+        outputs.check_replaceable("--out", old)
+    outputs.write_manifest(old, ["results.nc", "summary.json", "report.md", "fig20_tension.png"])
+    assert outputs.check_replaceable("--out", old) == old
     (old / "thesis.tex").write_text("mine")
     with pytest.raises(ValueError, match="thesis.tex"):
-        ui.check_replaceable("--out", old)
+        outputs.check_replaceable("--out", old)
 
 
 # --- Arguments that used to be silently wrong -----------------------------------------------
@@ -609,10 +616,10 @@ def _takes(command, option: str) -> bool:
 ONE_TABLE = [
     ("--hs", "31", "--hs must be finite and in [0, 30] m, got 31.0"),
     ("--hs", "-1", "--hs must be finite and in [0, 30] m, got -1.0"),
-    ("--tp", "0", "--tp must be finite and in (0, 100] s, got 0.0"),
+    ("--tp", "0", "--tp must be finite and in [1, 100] s, got 0.0"),
     ("--heading", "400", "--waves-from/--heading must be finite and in [-360, 360] deg, got 400.0"),
-    ("--payload-mass", "0", "--payload-mass must be finite and in (0, 1e+06] kg, got 0.0"),
-    ("--payload-mass", "2e6", "--payload-mass must be finite and in (0, 1e+06] kg, got 2000000.0"),
+    ("--payload-mass", "0", "--payload-mass must be finite and in [10, 1e+06] kg, got 0.0"),
+    ("--payload-mass", "2e6", "--payload-mass must be finite and in [10, 1e+06] kg, got 2000000.0"),
     ("--wire-length", "1", "--wire-length must be finite and in [5, 250] m, got 1.0"),
     ("--wind-speed", "71", "--wind-speed must be finite and in [0, 70] m/s, got 71.0"),
     ("--workers", "0", "--workers must be an integer in [1, "),
@@ -631,10 +638,11 @@ def test_one_table_checks_an_option_alike_on_every_command_that_takes_it(
         argv = [command.name, option, value]
         if _takes(command, "--out"):
             argv += ["--out", str(tmp_path / command.name)]
-        code = ui.run_command("vesselsim", cli.main, argv)
+        code = cli.run(argv)
         err = capsys.readouterr().err
         assert code == ui.EXIT_INPUT, (command.name, err)
-        assert err.startswith(f"vesselsim: error: {message}") and err.count("\n") == 1, (
+        prefix = f"vesselsim {command.name}: error: "  # the command as typed
+        assert err.startswith(prefix + message) and err.count("\n") == 1, (
             command.name,
             err,
         )
@@ -652,14 +660,15 @@ def test_the_sea_validity_is_one_check_and_force_runs_it_on_lists_too(
         ["tune-ahc", "--hs", "20", "--tp", "8"],
     ):
         argv += ["--out", str(tmp_path / argv[0])]
-        code = ui.run_command("vesselsim", cli.main, argv)
+        code = cli.run(argv)
         err = capsys.readouterr().err
+        prog = f"vesselsim {argv[0]}"  # the command as typed
         assert code == ui.EXIT_INPUT, err
-        assert err.startswith("vesselsim: error: --hs 20 m, --tp 8 s is outside the model's range")
+        assert err.startswith(f"{prog}: error: --hs 20 m, --tp 8 s is outside the model's range")
         assert "too steep" in err and "--force" in err and err.count("\n") == 1
         with pytest.raises(AssertionError, match="before the input was refused"):
-            ui.run_command("vesselsim", cli.main, [*argv, "--force"])
-        assert "vesselsim: warning:" in capsys.readouterr().err
+            cli.run([*argv, "--force"])
+        assert f"{prog}: warning:" in capsys.readouterr().err
 
 
 def test_the_options_defaults_are_the_reference_scenarios():

@@ -129,8 +129,46 @@ class WorkerSetup(WorkerPlugin):
             jax.config.update("jax_compilation_cache_dir", self.cache_dir)
             # Small kernels too: a solve compiles hundreds of them.
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+            one_cache_warning(self.cache_dir)
         if self.cpus:
             pin_process({self.cpus[int(worker.name) % len(self.cpus)]})
+
+
+#: The starts of JAX's warnings of a failed compilation-cache entry (`jax._src.compiler`):
+#: one per compiled kernel, hundreds in a worker whose cache disk is full.
+CACHE_WARNINGS = (
+    "Error writing persistent compilation cache entry",
+    "Error reading persistent compilation cache entry",
+)
+
+
+def one_cache_warning(path: str) -> None:
+    """Show JAX's warnings of failed cache entries in this process as one warning line
+    under the command's name (`tuning.commands.warn`), the first time only: a cache that
+    cannot be written (a full disk, no permission) costs the worker its cache, never its
+    members, and not a screen of warnings. Other warnings are shown as before."""
+    import warnings
+
+    from .commands import warn
+
+    shown = warnings.showwarning
+    if getattr(shown, "tuning_cache", None) == path:
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = str(message)
+        if not text.startswith(CACHE_WARNINGS):
+            shown(message, category, filename, lineno, file, line)
+            return
+        reason = text.split(": ", 1)[-1]
+        warn(
+            f"the compilation cache {path!r} cannot be written ({reason}); worker process "
+            f"{os.getpid()} goes on without storing to it",
+            once="worker-cache",
+        )
+
+    show.tuning_cache = path
+    warnings.showwarning = show
 
 
 def pin_process(cpus: set[int]) -> None:

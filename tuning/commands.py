@@ -10,6 +10,10 @@ model, so `vesselsim X --help` is quick. `run` imports the workflow's module and
 `run(args)`, which checks the options and runs; `python -m tuning.X` parses with the same
 parser (`Command.parser`) and runs the same `run`.
 
+Every message a command prints under its name (an error, a warning) names it as the user
+typed it: `vesselsim monte-carlo: error: ...`, or `python -m tuning.monte_carlo: error:
+...` (`run_as`, `prog`, `warn`).
+
 The numbers the parsers print (a default step, a step bound) are the modules' own,
 repeated here so that --help imports no model; tests/tuning/test_cli_inputs.py checks
 that they agree.
@@ -18,6 +22,7 @@ that they agree.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 
 from vesselsim import options
@@ -28,6 +33,9 @@ from vesselsim.cli import Command
 
 ITERATIONS_MAX = 10_000
 LEARNING_RATE_MAX = 1.0  # in θ: the relative change of a gain per step
+# Adam moves θ (a gain's log) by about the learning rate a step, so below 1e-6 even
+# ITERATIONS_MAX steps change a gain by less than 1 %: a run that tunes nothing.
+LEARNING_RATE_MIN = 1e-6
 SEEDS_MAX = 1_000  # values per seed option
 #: tuning.scenarios.MODES and CASES
 MODES = ("unloaded", "robust")
@@ -68,8 +76,8 @@ def add_tuning_arguments(
         "--learning-rate",
         type=float,
         default=learning_rate,
-        help=f"Adam step in θ (the relative change of a gain), in (0, {LEARNING_RATE_MAX:g}] "
-        f"(default {learning_rate:g})",
+        help=f"Adam step in θ (the relative change of a gain), in [{LEARNING_RATE_MIN:g}, "
+        f"{LEARNING_RATE_MAX:g}] (default {learning_rate:g})",
     )
 
 
@@ -97,7 +105,7 @@ def tuning(args, tuning: bool = True) -> tuple[list[int], list[int], float, int,
     horizon = options.horizon(args)
     iterations = ui.integer("--iterations", args.iterations, low=1, high=ITERATIONS_MAX)
     rate = ui.number(
-        "--learning-rate", args.learning_rate, low=0.0, low_open=True, high=LEARNING_RATE_MAX
+        "--learning-rate", args.learning_rate, low=LEARNING_RATE_MIN, high=LEARNING_RATE_MAX
     )
     return tuned, heldout, horizon, iterations, rate
 
@@ -204,7 +212,7 @@ def _tune_crane_arguments(parser) -> None:
 # --- tune-ahc -----------------------------------------------------------------------------
 
 #: tuning.tune_ahc's DEFAULT_HORIZON, DEFAULT_SETTLE, MIN_WINDOW, DEFAULT_DT, DT_MAX,
-#: MAX_FIXED_STEPS, AHCWeights().power and POWER_WEIGHT_MAX.
+#: MAX_FIXED_STEPS, AHCWeights().power, POWER_WEIGHT_MAX and HS_MIN.
 TUNE_AHC = {
     "horizon": 60.0,
     "settle": 5.0,
@@ -214,6 +222,7 @@ TUNE_AHC = {
     "max_fixed_steps": 100_000,
     "power_weight": 1e-3,
     "power_weight_max": 1e3,
+    "hs_min": 0.1,
 }
 
 
@@ -222,6 +231,8 @@ def _tune_ahc_arguments(parser) -> None:
         parser, horizon=TUNE_AHC["horizon"], iterations=10, learning_rate=0.1, wire=True
     )
     options.add_sea_arguments(parser, many=True, hs=[1.5], tp=[8.0], waves_from=[0.0], seed=False)
+    hs = parser._option_string_actions["--hs"]
+    hs.help += f"; here at least {TUNE_AHC['hs_min']:g} m (the cost divides by the tip's heave)"
     parser.add_argument(
         "--settle",
         type=float,
@@ -257,7 +268,7 @@ def _tune_ahc_arguments(parser) -> None:
 
 # --- identify -----------------------------------------------------------------------------
 
-#: tuning.identify's COLUMNS, GROUPS and DURATION_RANGE.
+#: tuning.identify's COLUMNS, GROUPS, DURATION_RANGE and MAX_DATA_BYTES.
 IDENTIFY = {
     "columns": (
         "t_s",
@@ -271,6 +282,7 @@ IDENTIFY = {
     ),
     "groups": ("damping", "added_mass", "payload", "current"),
     "duration": (50.0, 86_400.0),
+    "max_data_bytes": 256 * 2**20,
 }
 
 
@@ -281,7 +293,8 @@ def _identify_arguments(parser) -> None:
         default=None,
         metavar="FILE",
         help=f"measurement files (CSV or .nc), one experiment each, with columns "
-        f"{', '.join(IDENTIFY['columns'])}; default: simulate one test",
+        f"{', '.join(IDENTIFY['columns'])}, each at most "
+        f"{IDENTIFY['max_data_bytes'] / 2**20:g} MiB; default: simulate one test",
     )
     groups = IDENTIFY["groups"]
     parser.add_argument("--groups", nargs="+", default=list(groups), choices=groups)
@@ -306,15 +319,20 @@ def _identify_arguments(parser) -> None:
 
 # --- monte-carlo --------------------------------------------------------------------------
 
-#: tuning.monte_carlo's CHUNK, CHUNK_MAX, ROLL_LIMIT_MAX, TENSION_LIMIT_MAX,
-#: FOOTPRINT_LIMIT_MAX, DEPTH_MAX and tuning.members.SCENARIOS.
+#: tuning.monte_carlo's CHUNK, CHUNK_MAX, ROLL_LIMIT_MIN/MAX, TENSION_LIMIT_MIN/MAX,
+#: FOOTPRINT_LIMIT_MIN/MAX, DEPTH_MIN/MAX, SPEED_MIN and tuning.members.SCENARIOS.
 MONTE_CARLO = {
     "chunk": 4,
     "chunk_max": 4096,
+    "roll_limit_min": 0.01,  # a motion reference unit's resolution
     "roll_limit_max": 90.0,
+    "tension_limit_min": 1.0,  # a crane load cell's
     "tension_limit_max": 1e5,
+    "footprint_limit_min": 0.01,  # an RTK GNSS position's
     "footprint_limit_max": 1e3,
+    "depth_min": 1.0,  # shallower, the payload is in the splash zone the whole hold
     "depth_max": 250.0,
+    "speed_min": 0.01,  # slower, the payout outlasts the longest run
     "scenarios": ("lift", "lowering"),
 }
 
@@ -385,13 +403,14 @@ def _monte_carlo_arguments(parser) -> None:
         "--depth",
         type=float,
         default=30.0,
-        help=f"lowering: set depth [m], in (0, {mc['depth_max']:g}] (default 30)",
+        help=f"lowering: set depth [m], in [{mc['depth_min']:g}, {mc['depth_max']:g}] (default 30)",
     )
     parser.add_argument(
         "--speed",
         type=float,
         default=0.5,
-        help="lowering: payout speed [m/s], in (0, the drive's rated line speed] (default 0.5)",
+        help=f"lowering: payout speed [m/s], in [{mc['speed_min']:g}, the drive's rated line "
+        "speed] (default 0.5)",
     )
     parser.add_argument(
         "--ahc",
@@ -403,21 +422,29 @@ def _monte_carlo_arguments(parser) -> None:
         "--max-roll",
         type=float,
         default=3.0,
-        help=f"limit [deg], in (0, {mc['roll_limit_max']:g}] (default 3)",
+        help=f"limit [deg], in [{mc['roll_limit_min']:g}, {mc['roll_limit_max']:g}] (default 3)",
     )
     parser.add_argument(
         "--max-tension",
         type=float,
         default=1000.0,
-        help=f"limit [kN], in (0, {mc['tension_limit_max']:g}] (default 1000)",
+        help=f"limit [kN], in [{mc['tension_limit_min']:g}, {mc['tension_limit_max']:g}] "
+        "(default 1000)",
     )
     parser.add_argument(
         "--max-footprint",
         type=float,
         default=2.0,
-        help=f"limit [m], in (0, {mc['footprint_limit_max']:g}] (default 2)",
+        help=f"limit [m], in [{mc['footprint_limit_min']:g}, {mc['footprint_limit_max']:g}] "
+        "(default 2)",
     )
-    options.add_out_argument(parser, "results/monte-carlo")
+    parser.add_argument(
+        "--out",
+        default="results/monte-carlo",
+        metavar="DIR",
+        help="output folder: new, empty, or one an earlier run wrote (replaced as a set); "
+        "one that holds a study takes --resume or --overwrite (default results/monte-carlo)",
+    )
     parser.add_argument(
         "--series",
         action="store_true",
@@ -428,7 +455,14 @@ def _monte_carlo_arguments(parser) -> None:
         "--resume",
         action="store_true",
         help="go on with the interrupted study in --out: compute only the members it lacks "
-        "(the grid and settings must be the same)",
+        "or whose files do not match their check (the grid and settings must be the same)",
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the study in --out with this new one: it is written beside it and "
+        "replaces it whole once it is done (until then, and if interrupted, the earlier "
+        "study stays as it was)",
     )
 
 
@@ -466,14 +500,62 @@ def _slurm_arguments(parser) -> None:
     )
 
 
+# --- The command as typed ------------------------------------------------------------------
+
+
+def prog() -> str:
+    """The command as the user typed it, the prefix of its messages: "vesselsim
+    monte-carlo", "python -m tuning.monte_carlo" (`vesselsim.user_input.prog`, which
+    `run_command` and `run_as` set)."""
+    return ui.prog()
+
+
+def warn(message: str, once: str | None = None) -> None:
+    """`message` as one warning line on stderr under the command's name (`prog`); once: a
+    key, and a second warning of it in this process is not printed."""
+    ui.warn(message, once)
+
+
+@contextlib.contextmanager
+def running_as(name: str | None):
+    """`prog` is `name` inside the block (None: unchanged): a Dask worker's task runs
+    under the command that sent it."""
+    before = ui.prog()
+    ui.set_prog(before if name is None else name)
+    try:
+        yield
+    finally:
+        ui.set_prog(before)
+
+
+def run_as(run, args) -> int:
+    """`run(args)` with `prog` the command as the user typed it (`args.typed_as`, which
+    every tuning parser sets: its own prog)."""
+    with running_as(getattr(args, "typed_as", None)):
+        return run(args)
+
+
+def _typed(add_arguments):
+    """`add_arguments` that also records the parser's prog (the command as typed:
+    "vesselsim tune-dp" for the subcommand, "python -m tuning.tune_dp" for the module) as
+    the default of `typed_as`."""
+
+    def add(parser) -> None:
+        parser.set_defaults(typed_as=parser.prog)
+        add_arguments(parser)
+
+    return add
+
+
 # --- The commands -------------------------------------------------------------------------
 
 
 def _runner(module: str):
-    """run(args) of `tuning.<module>`, imported when the command runs."""
+    """run(args) of `tuning.<module>`, imported when the command runs, under the command
+    as typed (`run_as`)."""
 
     def run(args) -> int:
-        return importlib.import_module(f"tuning.{module}").run(args)
+        return run_as(importlib.import_module(f"tuning.{module}").run, args)
 
     run.__qualname__ = f"run_{module}"
     return run
@@ -482,7 +564,7 @@ def _runner(module: str):
 TUNE_DP_COMMAND = Command(
     "tune-dp",
     "tune the DP and observer gains by gradient descent through the closed loop",
-    _tune_dp_arguments,
+    _typed(_tune_dp_arguments),
     _runner("tune_dp"),
     "Tune the DP PID and observer gains through the closed-loop simulation; writes a gains "
     "file for vesselsim case-study --gains.",
@@ -490,7 +572,7 @@ TUNE_DP_COMMAND = Command(
 TUNE_CRANE_COMMAND = Command(
     "tune-crane",
     "tune the crane drive and reference-model gains on the loaded case",
-    _tune_crane_arguments,
+    _typed(_tune_crane_arguments),
     _runner("tune_crane"),
     "Tune the crane drive and reference-model gains on the loaded case, by gradient "
     "descent through the closed-loop simulation; writes a gains file for vesselsim "
@@ -499,7 +581,7 @@ TUNE_CRANE_COMMAND = Command(
 TUNE_AHC_COMMAND = Command(
     "tune-ahc",
     "tune the winch's active heave compensation on a payload held in waves",
-    _tune_ahc_arguments,
+    _typed(_tune_ahc_arguments),
     _runner("tune_ahc"),
     "Tune the winch's heave compensation (payout feedback, drum-speed PI) by gradient "
     "descent through the closed-loop simulation of a payload held on the wire in waves.",
@@ -507,7 +589,7 @@ TUNE_AHC_COMMAND = Command(
 IDENTIFY_COMMAND = Command(
     "identify",
     "identify damping, added mass, payload and current from thruster tests",
-    _identify_arguments,
+    _typed(_identify_arguments),
     _runner("identify"),
     "Least-squares identification of damping, added mass, payload mass and current from "
     "one or more thruster tests (simulated, or your CSV / NetCDF files), in this process "
@@ -516,7 +598,7 @@ IDENTIFY_COMMAND = Command(
 MONTE_CARLO_COMMAND = Command(
     "monte-carlo",
     "Monte Carlo of the lift over sea states: operability table and heat-map",
-    _monte_carlo_arguments,
+    _typed(_monte_carlo_arguments),
     _runner("monte_carlo"),
     "Monte Carlo of the loaded lift over sea states on a Dask cluster (a local one by "
     "default), with the operability table and heat-map.",
@@ -524,7 +606,7 @@ MONTE_CARLO_COMMAND = Command(
 SLURM_COMMAND = Command(
     "slurm",
     "start a Dask cluster of Slurm jobs for --scheduler",
-    _slurm_arguments,
+    _typed(_slurm_arguments),
     _runner("slurm"),
     "Start a Dask cluster of Slurm jobs for --scheduler of the Monte Carlo, the tuners and "
     "the identification.",

@@ -4,13 +4,12 @@ divergence guard, and the held-out comparison of designs.
 A tuner gives `descend` a function θ -> ((J, aux), ∂J/∂θ) (its batch cost's
 `value_and_grad`, in this process or summed over Dask workers by
 `tuning.distributed_cost.MemberGradients`); a step whose cost or gradient is not finite,
-or whose closed loop failed, is reported and undone, the step size halved, and the last
-good θ kept.
+or whose closed loop failed, is reported (a warning under the command's name) and
+undone, the step size halved, and the last good θ kept.
 """
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -18,6 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+
+from .commands import warn
 
 
 @dataclass
@@ -66,11 +67,10 @@ def descend(value_and_grad, theta, iterations, learning_rate, progress=True, nam
             bar.update(1)
         if not ok:
             rejected.append(record)
-            print(
-                f"tune: step {step}: cost {float(cost):.4g}, closed loop ok "
+            warn(
+                f"step {step}: cost {float(cost):.4g}, closed loop ok "
                 f"{np.asarray(aux['ok']).tolist()}: the step diverged; keeping the last good "
-                f"gains (cost {best[0]:.4g}) and halving the step to {rate / 2:.3g}",
-                file=sys.stderr,
+                f"gains (cost {best[0]:.4g}) and halving the step to {rate / 2:.3g}"
             )
             theta = best[1]
             rate /= 2.0

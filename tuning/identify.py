@@ -49,6 +49,7 @@ import functools
 import io
 import pathlib
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -121,6 +122,12 @@ DATA_SOLVER, DATA_RTOL = diffrax.Tsit5(), 1e-9
 FIT_SOLVER = diffrax.Kvaerno5(root_finder=optx.Newton(rtol=1e-6, atol=1e-6))
 FIT_DT = 1.0
 DURATION_RANGE = (50.0, 86_400.0)  # s: the simulated test (`main`)
+#: The largest measurement file `load_measurements` reads [bytes], checked before it reads
+#: one: a day's test (DURATION_RANGE's longest) at the finest sampling `check_measurements`
+#: accepts (0.05 s) is about 160 MiB as `save_measurements` writes it.
+MAX_DATA_BYTES = 256 * 2**20
+#: The longest header line of a CSV measurement file [characters]: COLUMNS take 82.
+MAX_HEADER_CHARS = 4096
 
 
 @dataclass(frozen=True)
@@ -169,35 +176,23 @@ def check_measurements(data: Measurements) -> Measurements:
 def load_measurements(path) -> Measurements:
     """Read a CSV (header row = COLUMNS, in any order) or NetCDF file (variables named by
     COLUMNS along one dimension, with `units` attributes m, deg, N, N m if present),
-    checked by `check_measurements`; every ValueError names the file."""
+    checked by `check_measurements`; every ValueError names the file, and is one line.
+
+    A file larger than `MAX_DATA_BYTES` (256 MiB) is refused before it is read, and so is a
+    CSV header line longer than `MAX_HEADER_CHARS`."""
     path = pathlib.Path(path)
     if not path.exists():
         raise ValueError(f"measurement file {path} does not exist")
+    size = path.stat().st_size
+    if size > MAX_DATA_BYTES:
+        raise ValueError(
+            f"{path} is {size / 2**20:.1f} MiB; a measurement file is at most "
+            f"{MAX_DATA_BYTES / 2**20:g} MiB (a day's test at 0.05 s is about 160 MiB)"
+        )
     if path.suffix.lower() in (".nc", ".nc4", ".netcdf"):
-        import xarray as xr
-
-        with xr.open_dataset(path) as ds:
-            names = set(ds.variables)
-            _check_columns(names, path)
-            for name in COLUMNS:
-                unit = ds[name].attrs.get("units")
-                want = _unit_of(name)
-                if unit is not None and unit.replace(" ", "").replace("·", "") != want:
-                    raise ValueError(
-                        f"{path}: variable {name} has units {unit!r}, expected {want!r}"
-                    )
-            table = {name: np.asarray(ds[name].values, dtype=float) for name in COLUMNS}
+        table = _read_netcdf(path)
     else:
-        with path.open() as f:
-            header = [h.strip() for h in f.readline().split(",")]
-        _check_columns(set(header), path)
-        try:
-            raw = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        except ValueError as err:  # a value that is not a number; numpy names no file
-            raise ValueError(f"{path}: {err}") from None
-        if raw.shape[1] != len(header):
-            raise ValueError(f"{path}: rows have {raw.shape[1]} values, the header {len(header)}")
-        table = {name: raw[:, header.index(name)] for name in COLUMNS}
+        table = _read_csv(path)
     data = Measurements(
         table["t_s"],
         np.stack([table[c] for c in OUTPUTS], axis=1),
@@ -207,6 +202,80 @@ def load_measurements(path) -> Measurements:
         return check_measurements(data)
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
+
+
+def _first_line(err: BaseException) -> str:
+    """The first line of an error's message (xarray's and numpy's run to several)."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    return lines[0].removesuffix(":") if lines else type(err).__name__
+
+
+def _read_csv(path: pathlib.Path) -> dict[str, np.ndarray]:
+    """COLUMNS of the CSV file `path` (a header row naming them, in any order)."""
+    not_text = f"{path} is not a CSV file (not UTF-8 text)"
+    try:
+        with path.open(encoding="utf-8") as f:
+            line = f.readline(MAX_HEADER_CHARS + 1)
+    except UnicodeDecodeError:
+        raise ValueError(not_text) from None
+    if len(line) > MAX_HEADER_CHARS:
+        raise ValueError(
+            f"{path}: the header line is longer than {MAX_HEADER_CHARS} characters; expected "
+            f"the columns {list(COLUMNS)}"
+        )
+    header = [h.strip() for h in line.split(",")]
+    _check_columns(set(header), path)
+    try:
+        with warnings.catch_warnings():
+            # A header and no rows: refused below, not warned of.
+            warnings.filterwarnings("ignore", "loadtxt: input contained no data")
+            raw = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(not_text) from None
+    except ValueError as err:  # a value that is not a number, a short row: no file named
+        raise ValueError(f"{path}: {_first_line(err)}") from None
+    if raw.size == 0:
+        raise ValueError(f"{path}: no rows of values after the header")
+    if raw.shape[1] != len(header):
+        raise ValueError(f"{path}: rows have {raw.shape[1]} values, the header {len(header)}")
+    return {name: raw[:, header.index(name)] for name in COLUMNS}
+
+
+def _read_netcdf(path: pathlib.Path) -> dict[str, np.ndarray]:
+    """COLUMNS of the NetCDF file `path`: 1-D variables of those names, their `units` if
+    present checked."""
+    import xarray as xr
+
+    try:
+        ds = xr.open_dataset(path)
+    except (ValueError, OSError) as err:
+        # xarray's message on a file no engine reads is three lines with links.
+        why = _first_line(err).split(". ")[0]
+        raise ValueError(f"{path} is not a NetCDF file xarray can read: {why}") from None
+    with ds:
+        _check_columns(set(ds.variables), path)
+        table = {}
+        for name in COLUMNS:
+            var = ds[name]
+            unit = var.attrs.get("units")
+            want = _unit_of(name)
+            if unit is not None and str(unit).replace(" ", "").replace("·", "") != want:
+                raise ValueError(
+                    f"{path}: variable {name} has units {str(unit)!r}, expected {want!r}"
+                )
+            if var.ndim != 1 or var.size > MAX_DATA_BYTES // 8:
+                raise ValueError(
+                    f"{path}: variable {name} must be 1-D, of at most {MAX_DATA_BYTES // 8} "
+                    f"samples, got shape {var.shape}"
+                )
+            try:
+                table[name] = np.asarray(var.values, dtype=float)
+            except (ValueError, TypeError, OSError) as err:
+                raise ValueError(f"{path}: variable {name}: {_first_line(err)}") from None
+    lengths = {len(v) for v in table.values()}
+    if len(lengths) > 1:
+        raise ValueError(f"{path}: the variables {list(COLUMNS)} differ in length")
+    return table
 
 
 def _unit_of(name: str) -> str:
@@ -769,8 +838,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load_data_files(paths) -> list[Measurements]:
-    """--data: each file checked and loaded, in the order given; a ValueError names --data
-    and the file."""
+    """--data: each file checked and loaded, in the order given (each at most
+    `MAX_DATA_BYTES`, checked before it is read); a ValueError names --data and the file,
+    on one line. Reads no model: `run` calls it before one is built."""
     experiments = []
     for given in paths:
         path = input_file("--data", given)
@@ -778,7 +848,7 @@ def _load_data_files(paths) -> list[Measurements]:
             experiments.append(load_measurements(path))
         except (ValueError, OSError) as err:
             # load_measurements names the file in its errors; an OSError names it too.
-            raise ValueError(f"--data: {err}") from None
+            raise ValueError(f"--data: {_first_line(err)}") from None
     return experiments
 
 
@@ -806,7 +876,9 @@ def _fit(scenario, experiments, groups, workers, scheduler) -> Fit:
 
 def main(argv=None) -> int:
     """`python -m tuning.identify`: `run` of the parsed command line."""
-    return run(build_parser().parse_args(argv))
+    from .commands import run_as
+
+    return run_as(run, build_parser().parse_args(argv))
 
 
 def run(args) -> int:
@@ -825,9 +897,10 @@ def run(args) -> int:
         save = output_file("--save-data", args.save_data)
         if save.suffix.lower() not in (".csv", ".nc"):
             raise ValueError(f"--save-data {str(save)!r} must end in .csv or .nc")
+    # The data files are read and checked before the model is built (seconds).
+    experiments = _load_data_files(args.data) if args.data is not None else None
     scenario = reference_scenario()
-    if args.data is not None:
-        experiments = _load_data_files(args.data)
+    if experiments is not None:
         truth = None
     else:
         print(
@@ -856,4 +929,4 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_command("identify", main, interrupt=True))
+    sys.exit(run_command("python -m tuning.identify", main, interrupt=True))

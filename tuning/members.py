@@ -42,6 +42,7 @@ from vesselsim.studies.common import station_keeping_dp, wetted_surface
 from vesselsim.system import initial_closed_loop_state
 from vesselsim.wire import tip_loads
 
+from .commands import running_as, warn
 from .scenarios import cached_by_digest, digest, loaded_model
 
 STATS = {
@@ -313,9 +314,29 @@ def _chunk_stats(
     return jax.vmap(one)(envs)
 
 
-#: `_chunk_stats` compiled once per process, and kept across processes where a compilation
-#: cache is set (`vesselsim.programs`: a worker then skips tracing it as well).
-chunk_stats = stored_program(_chunk_stats, "monte-carlo-chunk")
+_stored_chunk_stats = stored_program(_chunk_stats, "monte-carlo-chunk")
+_jitted_chunk_stats = eqx.filter_jit(_chunk_stats)
+# The program store's failure, once seen: the process then compiles in memory only.
+_store_failed: list[OSError] = []
+
+
+def chunk_stats(*args):
+    """`_chunk_stats` compiled once per process, and kept across processes where a
+    compilation cache is set (`vesselsim.programs`: a worker then skips tracing it as
+    well). A store that cannot be written (a folder without write permission, a full disk)
+    is a warning, once per process, and the members go on compiled in memory: a cache is
+    never a member's failure."""
+    if not _store_failed:
+        try:
+            return _stored_chunk_stats(*args)
+        except OSError as err:
+            _store_failed.append(err)
+            where = f" {err.filename!r}" if err.filename else ""
+            warn(
+                f"the compiled-program cache{where} cannot be written ({err.strerror or err}); "
+                "going on without it"
+            )
+    return _jitted_chunk_stats(*args)
 
 
 def window_percentile(x, keep, p):
@@ -361,7 +382,7 @@ def compile_seconds() -> float:
     return _compile_seconds[0]
 
 
-def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
+def solve_members(config: StudyConfig, members: list[dict], prog: str | None = None) -> list[dict]:
     """Records of `members` (dicts with "index" and the GRID_COLUMNS), solved as one chunk
     of `config.chunk` (the last chunk of a study is padded to it with its last member).
 
@@ -369,8 +390,15 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
     reason, and wall_s, compile_s (the seconds this chunk took and spent in JAX's
     compiler, split evenly over its members), pid (the process that solved it) and
     backend; with `config.series`, "series": {name: (T,) array} of SERIES at the save
-    times.
+    times. prog: the command that sent them, whose name a warning here carries (a Dask
+    worker has none of its own; `tuning.commands.prog`).
     """
+    with running_as(prog):
+        return _solve_members(config, members)
+
+
+def _solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
+    """`solve_members`."""
     import os
 
     tick, compiled = time.perf_counter(), compile_seconds()
@@ -424,14 +452,15 @@ def solve_members(config: StudyConfig, members: list[dict]) -> list[dict]:
     return records
 
 
-def start_up(config: StudyConfig, member: dict) -> dict:
+def start_up(config: StudyConfig, member: dict, prog: str | None = None) -> dict:
     """Make this process ready for the study's chunks: build the case and compile (or
     load) the chunk's solve by solving `member` once, its result thrown away. Returns
-    {"pid", "wall_s", "compile_s"}: the seconds it took and spent in JAX's compiler."""
+    {"pid", "wall_s", "compile_s"}: the seconds it took and spent in JAX's compiler.
+    prog: as `solve_members`'."""
     import os
 
     tick, compiled = time.perf_counter(), compile_seconds()
-    solve_members(config, [member] * config.chunk)
+    solve_members(config, [member] * config.chunk, prog)
     return {
         "pid": os.getpid(),
         "wall_s": time.perf_counter() - tick,

@@ -30,9 +30,26 @@ A task is a `vmap` of `--chunk` members (4 by default), the seeds of one sea sta
 take much the same steps: a vmapped adaptive solve steps until its slowest member is
 done, but shares out the per-step overhead that bounds one member's solve on CPU
 (`CHUNK`). Each member is written to the output folder the moment it finishes
-(`tuning.study_store`), so an interrupted study goes on with `--resume`; a member that
-fails is flagged with its reason and the others go on; a killed worker's members are run
-again by Dask.
+(`tuning.study_store`), with a check of its inputs and outputs; a member that fails is
+flagged with its reason and the others go on; a killed worker's members are run again by
+Dask.
+
+The output folder (`--out`), claimed up front (`vesselsim.outputs.claim`: a second run
+into it is refused), holds one study, never parts of two:
+
+- absent or empty: the study is written in place, the folder marked as its own from its
+  first file, so an interrupted study goes on with `--resume`;
+- `--resume`: the same grid and settings (`MemberStore.check_resumable`) go on in place:
+  every earlier member file is kept, the members it lacks, and those whose file does not
+  match its check, are computed and added whole;
+- holding a study, without `--resume`: refused, unless `--overwrite`, with which the new
+  study is written beside it (`vesselsim.outputs.replaced_folder`) and replaces it as a
+  set once it is done: an interrupt at any moment leaves the earlier study as it was;
+- holding an earlier run's other outputs: replaced as a set, the same way.
+
+The results (members.csv, members.nc, operability.*, summary.json) are written with the
+study's files beside the folder and replace it as a set, so they are never of two studies.
+The free space the study needs is checked up front (`study_bytes`).
 
 Run: vesselsim monte-carlo --out results/monte-carlo  (--help for the grid)
 """
@@ -43,7 +60,7 @@ import argparse
 import csv
 import io
 import itertools
-import json
+import os
 import pathlib
 import shutil
 import sys
@@ -55,18 +72,20 @@ import numpy as np
 
 from vesselsim import options
 from vesselsim.cli import enable_compilation_cache
+from vesselsim.json_files import dumps
+from vesselsim.outputs import (
+    MANIFEST,
+    check_free_space,
+    claim,
+    replaced_folder,
+    write_manifest,
+    written_files,
+)
 from vesselsim.reference import reference_scenario
 from vesselsim.scenario import Lowering, Scenario, Solver, WindSpec
 from vesselsim.studies.common import wetted_surface
-from vesselsim.user_input import (
-    check_replaceable,
-    compass,
-    integer,
-    number,
-    replaced_folder,
-    run_command,
-    written_files,
-)
+from vesselsim.studies.lowering import MIN_DEPTH, MIN_SPEED
+from vesselsim.user_input import compass, integer, number, run_command
 
 from . import commands
 from .cluster import (
@@ -76,12 +95,13 @@ from .cluster import (
 from .members import (
     GRID_COLUMNS,
     OUTCOME_COLUMNS,
+    SERIES,
     START_HEIGHT,
     STATS,
     StudyConfig,
     solve_members,
 )
-from .study_store import MEMBERS_FOLDER, STUDY_FILE, MemberStore
+from .study_store import MEMBERS_FOLDER, STUDY_ENTRIES, STUDY_FILE, MemberStore
 
 # The options' ranges: generous for real use, they refuse what no lift or run could be.
 # (The sea's, wind's, load's and horizon's are the command line's: `vesselsim.options`.)
@@ -91,6 +111,18 @@ ROLL_LIMIT_MAX = 90.0  # deg
 TENSION_LIMIT_MAX = 1e5  # kN
 FOOTPRINT_LIMIT_MAX = 1e3  # m
 DEPTH_MAX = 250.0  # m: a lowering's depth, within the drum's wire from the tip's height
+# The limits' lower bounds: the least a sensor on board resolves, so that a limit below
+# one is a limit no measurement could check: 0.01 deg of roll (a motion reference unit),
+# 1 kN of tension (a crane's load cell, 0.1 % of a 1000 kN hook load), 0.01 m of
+# footprint (an RTK GNSS position).
+ROLL_LIMIT_MIN = 0.01  # deg
+TENSION_LIMIT_MIN = 1.0  # kN
+FOOTPRINT_LIMIT_MIN = 0.01  # m
+# A lowering's depth and speed from `vesselsim lowering`'s bounds: from 1 m deep (shallower,
+# the payload is in the splash zone the whole hold) and 0.01 m/s (slower, the payout
+# outlasts the longest run): `vesselsim.studies.lowering`'s MIN_DEPTH and MIN_SPEED.
+DEPTH_MIN = MIN_DEPTH  # m
+SPEED_MIN = MIN_SPEED  # m/s
 
 DT = 0.5  # s: the save step of the statistics
 # Members per task. One member's solve on CPU is bound by its per-step overhead (1.1 ms a
@@ -247,11 +279,15 @@ def run_study(
     resume: bool = False,
     progress: bool = True,
     on_record=None,
+    done: dict | None = None,
 ):
-    """Every member of `grid` as Dask tasks on `client`'s cluster, `config.chunk` members
-    a task; each finished member goes to `store` at once (if given). resume: members that
-    `store` already holds are read, not computed (the caller has checked the study with
-    `MemberStore.check_resumable`); else the store starts afresh.
+    """Every member of `grid` as Dask tasks on `client`'s cluster (None: in this process,
+    one task after another), `config.chunk` members a task; each finished member goes to
+    `store` at once (if given). resume: members that `store` already holds, whole and
+    matching their check, are read, not computed (the caller has checked the study with
+    `MemberStore.check_resumable`); done: those members, if the caller has read them
+    (`MemberStore.check_members`); else the store starts a new study, in a folder that
+    holds none (`MemberStore.start`).
 
     A task whose worker died is run again by Dask (up to its allowed failures); a task
     lost for good flags its members (ok False, reason "lost: ...") and gets no file, so a
@@ -260,20 +296,54 @@ def run_study(
     grid columns, STATS, steps, ok, reason) in grid order; info the run's figures
     (`_tables`).
     """
-    from distributed import as_completed
-
-    done = {}
-    if store is not None:
-        done = store.finished(grid) if resume else {}
-        if not resume:
-            store.start(grid, config)
+    done = dict(done or {})
+    if store is not None and resume and not done:
+        done = store.finished(grid, config)
+    elif store is not None and not resume:
+        store.start(grid, config)
     resumed = set(done)
     todo = [i for i in range(len(grid["seed"])) if i not in done]
-    workers = worker_count(client)
-    startup = _start_up(client, config, _members(grid, todo[:1])) if todo else []
+    workers = 1 if client is None else worker_count(client)
+    startup = _start_up(client, config, _members(grid, todo[:1])) if todo and client else []
     bar = _progress(len(todo), progress)
     start = time.perf_counter()
-    tasks = iter(_chunks(grid, todo, config.chunk))
+    tasks = _chunks(grid, todo, config.chunk)
+    results = (
+        _solved_here(grid, config, tasks)
+        if client is None
+        else _solved_on(client, grid, config, tasks)
+    )
+    for part, records in results:
+        if isinstance(records, Exception):
+            records = _lost(grid, part, records)
+        elif store is not None:
+            for record in records:
+                store.write(record, config)
+        for record in records:
+            record.pop("series", None)  # on disk now; a long study would hold them all
+            done[record["index"]] = record
+            if on_record is not None:
+                on_record(record)
+        if bar is not None:
+            bar.update(len(part))
+    wall = time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    return _tables(grid, config, done, resumed, wall, workers, startup)
+
+
+def _solved_here(grid, config: StudyConfig, tasks):
+    """(task, its records) of each task, solved in this process one after another."""
+    for part in tasks:
+        yield part, solve_members(config, _members(grid, part), commands.prog())
+
+
+def _solved_on(client, grid, config: StudyConfig, tasks):
+    """(task, its records, or the exception that lost it) of each task, as the cluster of
+    `client` finishes them."""
+    from distributed import as_completed
+
+    tasks = iter(tasks)
     futures = {}
     running = as_completed()
 
@@ -288,7 +358,12 @@ def run_study(
             if part is None:
                 return
             future = client.submit(
-                solve_members, config, _members(grid, part), pure=False, retries=2
+                solve_members,
+                config,
+                _members(grid, part),
+                commands.prog(),
+                pure=False,
+                retries=2,
             )
             futures[future] = part
             running.add(future)
@@ -300,35 +375,27 @@ def run_study(
         try:
             records = future.result()
         except Exception as err:  # noqa: BLE001 - lost to the cluster: flag, don't store
-            records = [
-                {
-                    **m,
-                    **{k: float("nan") for k in STATS},
-                    "steps": 0,
-                    "ok": False,
-                    "reason": f"lost: {type(err).__name__}: {err}",
-                    "wall_s": 0.0,
-                    "compile_s": 0.0,
-                    "pid": -1,
-                    "backend": "",
-                }
-                for m in _members(grid, part)
-            ]
-        else:
-            if store is not None:
-                for record in records:
-                    store.write(record, config)
-        for record in records:
-            record.pop("series", None)  # on disk now; a long study would hold them all
-            done[record["index"]] = record
-            if on_record is not None:
-                on_record(record)
-        if bar is not None:
-            bar.update(len(part))
-    wall = time.perf_counter() - start
-    if bar is not None:
-        bar.close()
-    return _tables(grid, config, done, resumed, wall, workers, startup)
+            records = err
+        yield part, records
+
+
+def _lost(grid, part, err: Exception) -> list[dict]:
+    """The records of the members of task `part`, lost to the cluster with `err`: flagged,
+    their statistics NaN."""
+    return [
+        {
+            **m,
+            **{k: float("nan") for k in STATS},
+            "steps": 0,
+            "ok": False,
+            "reason": f"lost: {type(err).__name__}: {err}",
+            "wall_s": 0.0,
+            "compile_s": 0.0,
+            "pid": -1,
+            "backend": "",
+        }
+        for m in _members(grid, part)
+    ]
 
 
 def _start_up(client, config: StudyConfig, first: list[dict]) -> list[dict]:
@@ -339,7 +406,8 @@ def _start_up(client, config: StudyConfig, first: list[dict]) -> list[dict]:
 
     addresses = list(client.scheduler_info(n_workers=-1)["workers"])
     futures = [
-        client.submit(start_up, config, first[0], workers=[a], pure=False) for a in addresses
+        client.submit(start_up, config, first[0], commands.prog(), workers=[a], pure=False)
+        for a in addresses
     ]
     return client.gather(futures, errors="skip")
 
@@ -664,9 +732,7 @@ def write_results(stats, info, rows, limits: Limits, out) -> list[pathlib.Path]:
         "wind_relative_deg": "deg",
         "ok": "",
     }
-    paths[3].write_text(
-        json.dumps({**info, "limits": vars(limits), "units": {**units, **STATS}}, indent=2) + "\n"
-    )
+    paths[3].write_text(dumps({**info, "limits": vars(limits), "units": {**units, **STATS}}))
     fig = figure_operability(rows, limits)
     fig.savefig(paths[4], dpi=110)
     speeds = sorted(set(np.asarray(stats["wind_speed"]).tolist()))
@@ -736,11 +802,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _lowering_arguments(args, horizon: float) -> tuple[float, float]:
     """--depth and --speed, checked (for a lowering, also that --horizon covers it)."""
-    from vesselsim.winch import WinchParams
+    from vesselsim.winch import rating
 
-    top = float(WinchParams().max_line_speed)
-    depth = number("--depth", args.depth, low=0.0, low_open=True, high=DEPTH_MAX, unit="m")
-    speed = number("--speed", args.speed, low=0.0, low_open=True, high=top, unit="m/s")
+    # The default drive's rated speed, read off the field (`rating`): the checks compile
+    # nothing.
+    top = rating("max_line_speed")
+    depth = number("--depth", args.depth, low=DEPTH_MIN, high=DEPTH_MAX, unit="m")
+    speed = number("--speed", args.speed, low=SPEED_MIN, high=top, unit="m/s")
     # From 5 m above the surface to the depth, and the reference's approach after it.
     needed = (depth + START_HEIGHT) / speed + 10.0
     if args.scenario == "lowering" and horizon < needed:
@@ -753,12 +821,14 @@ def _lowering_arguments(args, horizon: float) -> tuple[float, float]:
 
 def main(argv=None) -> int:
     """`python -m tuning.monte_carlo`: `run` of the parsed command line."""
-    return run(build_parser().parse_args(argv))
+    return commands.run_as(run, build_parser().parse_args(argv))
 
 
 def run(args) -> int:
     """`vesselsim monte-carlo`: every option is checked before a model is built
-    (ValueError naming the option)."""
+    (ValueError naming the option), and --out claimed and checked before a cluster
+    starts: a folder holding a study takes --resume (the same grid) or --overwrite (see
+    the module docstring)."""
     seeds = commands.seeds("--seeds", args.seeds)
     hs, tp, _ = options.seas(args)
     relative = options.check_each("--relative", args.relative)
@@ -775,35 +845,37 @@ def run(args) -> int:
             f"--seeds x --hs x --tp x --relative x --wind-speed x --wind-relative is {members} "
             f"members; at most {MEMBERS_MAX} are allowed"
         )
-    options.check_sea_validity([(h, t) for h in hs for t in tp], args.force)
+    options.check_sea_validity([(h, t) for h in hs for t in tp], args.force, commands.prog())
     horizon = options.horizon(args)
     settle = number("--settle", args.settle, low=0.0, high=horizon, high_open=True, unit="s")
     chunk = integer("--chunk", args.chunk, low=1, high=CHUNK_MAX)
     payload_mass, _ = options.load(args)
     workers, scheduler = options.cluster(args)
     limits = Limits(
-        number(
-            "--max-roll", args.max_roll, low=0.0, low_open=True, high=ROLL_LIMIT_MAX, unit="deg"
-        ),
+        number("--max-roll", args.max_roll, low=ROLL_LIMIT_MIN, high=ROLL_LIMIT_MAX, unit="deg"),
         number(
             "--max-tension",
             args.max_tension,
-            low=0.0,
-            low_open=True,
+            low=TENSION_LIMIT_MIN,
             high=TENSION_LIMIT_MAX,
             unit="kN",
         ),
         number(
             "--max-footprint",
             args.max_footprint,
-            low=0.0,
-            low_open=True,
+            low=FOOTPRINT_LIMIT_MIN,
             high=FOOTPRINT_LIMIT_MAX,
             unit="m",
         ),
     )
     depth, speed = _lowering_arguments(args, horizon)
-    out = check_replaceable("--out", args.out)
+    if args.resume and args.overwrite:
+        raise ValueError(
+            "--resume and --overwrite do not go together: --resume goes on with the study "
+            "in --out, --overwrite replaces it with a new one"
+        )
+    out = claim("--out", args.out)
+    _refuse_another_study(out, args.resume, args.overwrite)
     grid = sea_grid(seeds, hs, tp, relative, wind_speed, wind_relative)
     lowering = None
     if args.scenario == "lowering":
@@ -818,53 +890,162 @@ def run(args) -> int:
     )
     config = StudyConfig(scenario, horizon, settle, chunk, args.series, wind=has_wind(grid))
     store = MemberStore(out)
+    done, mismatched = {}, []
     if args.resume:
         store.check_resumable("--resume", grid, config)
-    with cluster_client(workers, scheduler, enable_compilation_cache()) as client:
-        where = scheduler or "a local cluster"
-        n = worker_count(client)
-        print(
-            f"monte carlo: {len(grid['seed'])} sea states x {horizon:g} s ({args.scenario}) on "
-            f"{where} of {n} worker{'s' if n != 1 else ''}, {chunk} member"
-            f"{'s' if chunk > 1 else ''} a task, waves on the {args.wetted}"
+        done, mismatched = store.check_members(grid, config)
+    # A new study in a folder that holds other outputs (or, --overwrite, a study) is
+    # written beside it and replaces it whole: an interrupt leaves the folder as it was.
+    staged = not args.resume and _holds_files(out)
+    todo = len(grid["seed"]) - len(done)
+    check_free_space("--out", out, study_bytes(config, todo, len(grid["seed"])))
+    if args.resume:
+        # The members to come are the folder's too, whatever its manifest listed.
+        write_manifest(out, list(dict.fromkeys([*written_files(out), *STUDY_ENTRIES])))
+    if mismatched:
+        many = len(mismatched) != 1
+        commands.warn(
+            f"{len(mismatched)} member file{'s' if many else ''} in {store.members} did not "
+            f"match {'their' if many else 'its'} check (edited, truncated, another study's, or "
+            "written before member files carried one); computing "
+            f"{'them' if many else 'it'} again"
         )
-        stats, info = run_study(client, grid, config, store, resume=args.resume)
-    rows = operability(stats, limits)
-    print(format_operability(rows, limits))
-    if len(set(wind_speed)) > 1:
-        print(format_capability(capability(stats, limits), limits))
-    rate = info["aggregate_real_time_factor"]
-    print(
-        f"aggregate real-time factor {'-' if rate is None else f'{rate:.1f}'} "
-        f"({info['computed']} members computed, {info['resumed']} resumed, on "
-        f"{info['workers']} worker{'s' if info['workers'] != 1 else ''}); "
-        f"start-up {info['startup_time_s']:.1f} s (compile "
-        f"{info['compile_time_s']:.1f} s), then {info['wall_time_s']:.1f} s for the members; "
-        f"jax {info['jax']} on {info['backend']}"
-    )
-    if info["failed"]:
-        reasons = sorted(set(stats["reason"][~stats["ok"]]))
-        print(
-            f"monte carlo: {info['failed']} members failed ({'; '.join(reasons)}); their sea "
-            "states count as not operable",
-            file=sys.stderr,
-        )
-    with replaced_folder("--out", out) as tmp:
-        write_results(stats, info, rows, limits, tmp)
-        # The member files stay with the results: a later --resume reads them.
-        shutil.copy2(out / STUDY_FILE, tmp / STUDY_FILE)
-        shutil.copytree(
-            out / MEMBERS_FOLDER,
-            tmp / MEMBERS_FOLDER,
-            dirs_exist_ok=True,
-            ignore=shutil.ignore_patterns("*.partial"),  # a killed run's half-written file
-        )
-    names = written_files(out)
-    files = [str(out / n) for n in names if not n.startswith(f"{MEMBERS_FOLDER}/")]
-    count = len(names) - len(files)
+    study = _Study(args, grid, config, limits, workers, scheduler)
+    if staged:
+        with replaced_folder("--out", out) as tmp:
+            stats, info, rows = study.run(MemberStore(tmp), resume=False)
+            info["mismatched"] = 0
+            write_results(stats, info, rows, limits, tmp)
+    else:
+        stats, info, rows = study.run(store, resume=args.resume, done=done)
+        info["mismatched"] = len(mismatched)
+        with replaced_folder("--out", out) as tmp:
+            write_results(stats, info, rows, limits, tmp)
+            # The member files stay with the results: a later --resume reads them.
+            _link_study(out, tmp)
+    names = [n for n in written_files(out) if not n.startswith(f"{MEMBERS_FOLDER}/")]
+    files = [str(out / n) for n in names]
+    count = len([p for p in MemberStore(out).member_files() if p.suffix == ".json"])
     print(f"wrote {', '.join(files)}; {count} member files in {out / MEMBERS_FOLDER}")
     return 0
 
 
+# Free space a study needs, over-estimated: a small file takes a block of the file system.
+MEMBER_FILE_BYTES = 4096  # a member's record (under 1 kB)
+SERIES_FILE_BYTES = 16_384  # a member's series file besides its samples (its HDF5 frame)
+RESULT_BYTES_PER_MEMBER = 1024  # its rows of members.csv and members.nc
+RESULT_BYTES = 4 * 2**20  # the figures, operability.csv, capability.csv and summary.json
+
+
+def study_bytes(config: StudyConfig, todo: int, members: int) -> int:
+    """The bytes a study writes: `todo` member files (and their series files, if it keeps
+    them) and the results of all its `members`."""
+    per_member = MEMBER_FILE_BYTES
+    if config.series:
+        samples = int(config.horizon / config.dt) + 1
+        per_member += SERIES_FILE_BYTES + 8 * samples * (len(SERIES) + 1)
+    return todo * per_member + members * RESULT_BYTES_PER_MEMBER + RESULT_BYTES
+
+
+def _holds_files(folder: pathlib.Path) -> bool:
+    """Whether `folder` holds any file but its manifest (its lock file lies beside it)."""
+    if not folder.is_dir():
+        return False
+    return any(p.name != MANIFEST for p in folder.rglob("*") if not p.is_dir())
+
+
+def _refuse_another_study(out: pathlib.Path, resume: bool, overwrite: bool) -> None:
+    """ValueError naming --out where it holds a study and the run would start another
+    one there without --overwrite: no study mixes with or loses another."""
+    store = MemberStore(out)
+    if resume or overwrite or not store.holds_study():
+        return
+    raise ValueError(
+        f"--out {str(out)!r} holds {store.describe()}; give --resume to go on with it "
+        "(same grid), --overwrite to replace it, or another folder"
+    )
+
+
+def _link_study(folder: pathlib.Path, into: pathlib.Path) -> None:
+    """The study of `folder` (study.json, the member files) into the folder `into`, as
+    hard links where the file system has them (no copy of a large study), else copies;
+    a killed write's temporaries are left out."""
+    shutil.copy2(folder / STUDY_FILE, into / STUDY_FILE)
+    if not (folder / MEMBERS_FOLDER).is_dir():  # every member lost to the cluster
+        return
+    shutil.copytree(
+        folder / MEMBERS_FOLDER,
+        into / MEMBERS_FOLDER,
+        dirs_exist_ok=True,
+        ignore=shutil.ignore_patterns("*.partial"),
+        copy_function=_link_or_copy,
+    )
+
+
+def _link_or_copy(source, target) -> None:
+    try:
+        os.link(source, target)
+    except OSError:  # no hard links here (another file system, a FAT volume)
+        shutil.copy2(source, target)
+
+
+@dataclass(frozen=True)
+class _Study:
+    """What `run` runs: the grid of the command line's study and how to report it."""
+
+    args: argparse.Namespace
+    grid: dict
+    config: StudyConfig
+    limits: Limits
+    workers: int | None
+    scheduler: str | None
+
+    def run(self, store: MemberStore, resume: bool, done: dict | None = None):
+        """(stats, info, operability rows) of the study, its members in `store`, on the
+        command line's cluster; prints its tables and figures."""
+        with cluster_client(self.workers, self.scheduler, enable_compilation_cache()) as client:
+            self.announce(client)
+            stats, info = run_study(client, self.grid, self.config, store, resume, done=done)
+        rows = operability(stats, self.limits)
+        self.report(stats, info, rows)
+        return stats, info, rows
+
+    def announce(self, client) -> None:
+        """The study's first line: its size and where it runs."""
+        args, config = self.args, self.config
+        where = self.scheduler or "a local cluster"
+        n = 1 if client is None else worker_count(client)
+        print(
+            f"monte carlo: {len(self.grid['seed'])} sea states x {config.horizon:g} s "
+            f"({args.scenario}) on {where} of {n} worker{'s' if n != 1 else ''}, "
+            f"{config.chunk} member{'s' if config.chunk > 1 else ''} a task, waves on the "
+            f"{args.wetted}"
+        )
+
+    def report(self, stats, info, rows) -> None:
+        """The operability (and capability) tables, the run's figures, and a warning for
+        the members that failed."""
+        print(format_operability(rows, self.limits))
+        if len(set(np.asarray(stats["wind_speed"]).tolist())) > 1:
+            print(format_capability(capability(stats, self.limits), self.limits))
+        rate = info["aggregate_real_time_factor"]
+        print(
+            f"aggregate real-time factor {'-' if rate is None else f'{rate:.1f}'} "
+            f"({info['computed']} members computed, {info['resumed']} resumed, on "
+            f"{info['workers']} worker{'s' if info['workers'] != 1 else ''}); "
+            f"start-up {info['startup_time_s']:.1f} s (compile "
+            f"{info['compile_time_s']:.1f} s), then {info['wall_time_s']:.1f} s for the "
+            f"members; jax {info['jax']} on {info['backend']}"
+        )
+        if info["failed"]:
+            reasons = sorted(set(stats["reason"][~stats["ok"]]))
+            failed = info["failed"]
+            commands.warn(
+                f"{failed} member{'s' if failed != 1 else ''} failed ({'; '.join(reasons)}); "
+                f"{'their sea states count' if failed != 1 else 'its sea state counts'} as not "
+                "operable"
+            )
+
+
 if __name__ == "__main__":
-    sys.exit(run_command("monte_carlo", main, interrupt=True))
+    sys.exit(run_command("python -m tuning.monte_carlo", main, interrupt=True))

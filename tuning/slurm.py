@@ -9,8 +9,9 @@ workflows then run on it with `--scheduler ADDRESS`:
     vesselsim monte-carlo --scheduler tcp://10.1.2.3:8786 --out results/mc
 
 `--dry-run` prints the job script it would submit and exits: check it before the first
-real run. Each job activates the virtual environment of `--venv` (this one by default),
-which must be on a file system the compute nodes see.
+real run. Each job activates the virtual environment of `--venv` (this one by default)
+and runs its `bin/python`; it must be on a file system the compute nodes see, and a
+`--venv` given is checked for `bin/activate` and `bin/python` before any job is made.
 
 Run: vesselsim slurm --help
 """
@@ -18,13 +19,16 @@ Run: vesselsim slurm --help
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
+import re
+import shlex
 import sys
 import time
 
 from vesselsim.user_input import integer, number, run_command
 
-from .commands import SLURM_COMMAND
+from .commands import SLURM_COMMAND, run_as
 from .commands import SLURM_JOBS_MAX as JOBS_MAX
 from .commands import SLURM_MEMORY_GB_RANGE as MEMORY_GB_RANGE
 from .commands import SLURM_WALLTIME as WALLTIME
@@ -40,9 +44,13 @@ def slurm_settings(
     venv: str | None = None,
 ) -> dict:
     """The keyword arguments of `dask_jobqueue.SLURMCluster` for one single-threaded
-    worker per job on one CPU, in the environment of `venv`."""
+    worker per job on one CPU, in the environment of `venv` (its `bin/python` the
+    worker's; None: this process's environment and Python)."""
+    given = venv is not None
     venv = str(pathlib.Path(sys.prefix) if venv is None else pathlib.Path(venv))
+    python = {"python": shlex.quote(f"{venv}/bin/python")} if given else {}
     return {
+        **python,
         "queue": queue,
         "account": account,
         # One worker process of one thread a job (a member's solve is single-threaded);
@@ -52,7 +60,7 @@ def slurm_settings(
         "memory": f"{memory_gb:g}GB",
         "walltime": walltime,
         "job_script_prologue": [
-            f"source {venv}/bin/activate",
+            f"source {shlex.quote(f'{venv}/bin/activate')}",
             "export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1",
             # Programs without equinox's host callbacks, so a worker can keep them in a
             # compilation cache (`vesselsim.programs`).
@@ -67,8 +75,43 @@ def build_parser() -> argparse.ArgumentParser:
     return SLURM_COMMAND.parser("python -m tuning.slurm")
 
 
+def check_venv(name: str, venv) -> str:
+    """The virtual environment folder `venv` (given as option `name`), holding the
+    `bin/activate` a job sources and the `bin/python` it runs; ValueError naming `name`
+    otherwise."""
+    folder = pathlib.Path(venv)
+    if not folder.is_dir():
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise ValueError(f"{name} {str(folder)!r} {what}; give a virtual environment's folder")
+    for needed in ("bin/activate", "bin/python"):
+        if not (folder / needed).is_file():
+            raise ValueError(
+                f"{name} {str(folder)!r} has no {needed}: not a virtual environment (make one "
+                "with python -m venv)"
+            )
+    if not os.access(folder / "bin/python", os.X_OK):
+        raise ValueError(f"{name} {str(folder)!r}: its bin/python cannot be run")
+    return str(folder)
+
+
+#: What a Slurm partition or account name may hold: they go into the job script's
+#: `#SBATCH` lines, where a space, a quote or a newline would change the script itself.
+SLURM_NAME = re.compile(r"^[A-Za-z0-9_.+-]{1,64}$")
+
+
+def check_slurm_name(name: str, value: str | None) -> str | None:
+    """A partition or account name (None: Slurm's default); ValueError naming `name`."""
+    if value is not None and not SLURM_NAME.match(value):
+        raise ValueError(
+            f"{name} must be a Slurm name (1-64 letters, digits, '_', '.', '+' or '-'), "
+            f"got {value!r}"
+        )
+    return value
+
+
 def main(argv=None) -> int:
-    return run(build_parser().parse_args(argv))
+    """`python -m tuning.slurm`: `run` of the parsed command line."""
+    return run_as(run, build_parser().parse_args(argv))
 
 
 def run(args) -> int:
@@ -79,9 +122,12 @@ def run(args) -> int:
     parts = args.walltime.split(":")
     if len(parts) != 3 or not all(p.isdigit() for p in parts):
         raise ValueError(f"--walltime must be HH:MM:SS, got {args.walltime!r}")
+    venv = None if args.venv is None else check_venv("--venv", args.venv)
+    queue = check_slurm_name("--queue", args.queue)
+    account = check_slurm_name("--account", args.account)
     from dask_jobqueue import SLURMCluster
 
-    settings = slurm_settings(args.queue, args.account, memory, args.walltime, args.venv)
+    settings = slurm_settings(queue, account, memory, args.walltime, venv)
     cluster = SLURMCluster(**settings)
     if args.dry_run:
         print(cluster.job_script())
@@ -98,4 +144,4 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_command("slurm", main, interrupt=True))
+    sys.exit(run_command("python -m tuning.slurm", main, interrupt=True))

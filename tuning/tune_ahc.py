@@ -142,6 +142,10 @@ UNITS = {
 }
 # The sea's, the load's and the wire's ranges are the command line's (`vesselsim.options`).
 MEMBERS_MAX = 1_000
+# The calmest sea the command tunes in [m of Hs]: the cost divides by the tip's heave
+# variance, which falls as Hs²; below 0.1 m the tip heaves by millimetres, no sea a heave
+# compensator is tuned for, and toward 1e-150 m the variance underflows to a 0/0 cost.
+HS_MIN = 0.1
 POWER_WEIGHT_MAX = 1e3
 
 
@@ -592,7 +596,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """`python -m tuning.tune_ahc`: `run` of the parsed command line."""
-    return run(build_parser().parse_args(argv))
+    return commands.run_as(run, build_parser().parse_args(argv))
 
 
 def run(args) -> int:
@@ -603,15 +607,18 @@ def run(args) -> int:
     payload_mass, wire_length = options.load(args)
     hs, tp, headings = options.seas(args)
     for h in hs:
-        if h == 0.0:  # the cost divides by the tip's heave
-            raise ValueError("--hs must be > 0 m for the heave compensation's cost, got 0")
+        if h < HS_MIN:  # the cost divides by the tip's heave
+            raise ValueError(
+                f"--hs must be in [{HS_MIN:g}, {options.RANGES['--hs'].high:g}] m here (the "
+                f"cost divides by the tip's heave), got {h:g}"
+            )
     members = len(seeds) * len(hs) * len(tp) * len(headings)
     if members > MEMBERS_MAX:
         raise ValueError(
             f"--seeds x --hs x --tp x --heading is {members} sea states; at most "
             f"{MEMBERS_MAX} are allowed"
         )
-    options.check_sea_validity([(h, t) for h in hs for t in tp], args.force)
+    options.check_sea_validity([(h, t) for h in hs for t in tp], args.force, commands.prog())
     if horizon < MIN_WINDOW:
         raise ValueError(
             f"--horizon must be at least {MIN_WINDOW:g} s (the shortest hold window), "
@@ -637,15 +644,15 @@ def run(args) -> int:
                 message if message.startswith("--initial") else f"--initial: {err}"
             ) from None
     print(
-        f"tune_ahc: {members} sea state{'s' if members != 1 else ''} (seeds {seeds}, Hs {hs} m, "
-        f"Tp {tp} s, from {headings}°), {horizon:g} s (window from {settle:g} s), "
+        f"{commands.prog()}: {members} sea state{'s' if members != 1 else ''} (seeds {seeds}, "
+        f"Hs {hs} m, Tp {tp} s, from {headings}°), {horizon:g} s (window from {settle:g} s), "
         f"fixed step {dt:g} s; payload {payload_mass / 1e3:g} t on {wire_length:g} m"
     )
     scenario = reference_scenario(
         payload_mass=payload_mass, wire_length=wire_length, manoeuvre=False
     )
     tick = time.perf_counter()
-    with optional_cluster(workers, scheduler, "tune_ahc") as client:
+    with optional_cluster(workers, scheduler, commands.prog()) as client:
         result = tune(
             scenario, seeds, hs, tp, headings, horizon, iterations, learning_rate, weights,
             initial, args.washout, dt=dt, settle=settle, client=client,
@@ -700,4 +707,4 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_command("tune_ahc", main, interrupt=True))
+    sys.exit(run_command("python -m tuning.tune_ahc", main, interrupt=True))

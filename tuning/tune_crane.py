@@ -313,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """`python -m tuning.tune_crane`: `run` of the parsed command line."""
-    return run(build_parser().parse_args(argv))
+    return commands.run_as(run, build_parser().parse_args(argv))
 
 
 def run(args) -> int:
@@ -335,7 +335,7 @@ def run(args) -> int:
                 message if message.startswith("--initial") else f"--initial: {err}"
             ) from None
     scenario = reference_scenario(payload_mass=payload_mass, manoeuvre=False)
-    with optional_cluster(workers, scheduler, "tune_crane") as client:
+    with optional_cluster(workers, scheduler, commands.prog()) as client:
         result = tune(
             scenario,
             seeds,
@@ -372,4 +372,4 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_command("tune_crane", main, interrupt=True))
+    sys.exit(run_command("python -m tuning.tune_crane", main, interrupt=True))

@@ -205,7 +205,7 @@ def _gains(option: str, path) -> Design:
 
 def main(argv=None) -> int:
     """`python -m tuning.tune_dp`: `run` of the parsed command line."""
-    return run(build_parser().parse_args(argv))
+    return commands.run_as(run, build_parser().parse_args(argv))
 
 
 def run(args) -> int:
@@ -237,7 +237,7 @@ def run(args) -> int:
     out = output_file("--out", args.out, ".json")
     initial = _gains("--initial", args.initial) if args.initial else None
     scenario = reference_scenario(payload_mass=payload_mass)
-    with optional_cluster(workers, scheduler, "tune_dp") as client:
+    with optional_cluster(workers, scheduler, commands.prog()) as client:
         result = tune(
             scenario,
             args.mode,
@@ -285,4 +285,4 @@ def run(args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(run_command("tune_dp", main, interrupt=True))
+    sys.exit(run_command("python -m tuning.tune_dp", main, interrupt=True))

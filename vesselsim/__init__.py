@@ -17,7 +17,9 @@ study, DP runs, lowering, their I/O and figures; each takes a `Scenario`),
 `analysis` (metrics), `constants`, `cli`. Everything a user needs is exported here.
 
 Importing vesselsim turns on JAX's float64 mode: the physics mixes 1e7 kg masses with
-millimetre wire stretches, and implicit solves of the stiff wire fail in float32.
+millimetre wire stretches, and implicit solves of the stiff wire fail in float32. It does
+so without importing JAX (JAX_ENABLE_X64, read when JAX is first imported; JAX's config
+where JAX came first), so that importing vesselsim is quick.
 
 The public names below load their submodule on first use (PEP 562). That keeps
 `vesselsim --help` quick, and lets the command line choose equinox's runtime-error mode
@@ -31,14 +33,25 @@ unrolled factorisations, `vesselsim.linalg`), so nothing needs pinning to one CP
 """
 
 import importlib as _importlib
+import os as _os
+import sys as _sys
 
 from vesselsim.xla_flags import add_safe_cpu_flags as _add_safe_cpu_flags
 
 _add_safe_cpu_flags()
 
-import jax as _jax  # noqa: E402
 
-_jax.config.update("jax_enable_x64", True)
+def _enable_x64() -> None:
+    """JAX's float64 mode, without importing JAX: JAX reads JAX_ENABLE_X64 when it is
+    first imported, so `vesselsim --help` and the signal watcher start before JAX's
+    seconds of import; where JAX is already imported, its config is set instead."""
+    if "jax" in _sys.modules:
+        _sys.modules["jax"].config.update("jax_enable_x64", True)
+    else:
+        _os.environ["JAX_ENABLE_X64"] = "True"
+
+
+_enable_x64()
 
 __version__ = "0.1.0"
 

@@ -19,25 +19,58 @@ Every command checks its options before anything is built or compiled: the share
 (sea, wind, load, output folder, cluster) with `vesselsim.options`, against its one table
 of ranges; a command's own options where it defines them. The sea and the wind become a
 `vesselsim.scenario.Sea` and `WindSpec`, and with the load a scenario
-(`vesselsim.reference.reference_scenario`) that the study takes as it is.
+(`vesselsim.reference.reference_scenario`) that the study takes as it is. The output
+folder (--out) is claimed then (`vesselsim.outputs.claim`: the user's files and a folder
+another run is writing are refused) and the disk's room for the outputs checked
+(`case_study_bytes`, `lowering_bytes`, `dp_run_bytes`).
+
+Every message is prefixed with the command as typed (`vesselsim case-study: error: ...`,
+`command_prog`). SIGINT and SIGTERM are taken before anything heavy is imported
+(`console_main`); the compilation cache costs only itself when it cannot be written
+(`enable_compilation_cache`).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
-import pathlib
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from importlib.metadata import entry_points
 
 from . import options
 from . import user_input as ui
 
+# The compilation cache's functions live in their own module (the stored programs use them
+# too); `vesselsim.cli.enable_compilation_cache` stays where the commands find it.
+from .compilation_cache import (  # noqa: F401
+    CACHE_MIN_FREE_BYTES,
+    cache_dir,
+    cache_failed,
+    cache_unwritable,
+    enable_compilation_cache,
+)
+
 #: The entry-point group of the subcommands other packages add.
 COMMANDS_GROUP = "vesselsim.commands"
+
+
+# This module is imported before the signal watcher is installed (the `vesselsim` script's
+# first line): what it needs beyond argparse is imported when used.
+def _outputs():
+    """`vesselsim.outputs`, imported on first use."""
+    from . import outputs as module
+
+    return module
+
+
+def _entry_points():
+    """The entry points of `COMMANDS_GROUP`."""
+    from importlib.metadata import entry_points
+
+    return entry_points(group=COMMANDS_GROUP)
 
 
 @dataclass(frozen=True)
@@ -111,20 +144,48 @@ def run_demo(duration: float, out=sys.stdout) -> dict:
     return figures
 
 
-def enable_compilation_cache() -> str:
-    """Keep compiled solves on disk so that a second run in a new process skips compiling.
+# --- Room for the outputs -------------------------------------------------------------------
 
-    The directory is $VESSELSIM_CACHE_DIR, else ~/.cache/vesselsim/jax.
-    """
-    import jax
+#: The built-in studies' save interval [s] (`scenario.Solver.dt`; the DP runs' is 0.25 or
+#: 0.5, `studies.dp_runs`), repeated here so that the space check imports no model.
+SAVE_INTERVAL = 0.5
+#: The values results.nc keeps per saved sample and case, rounded up: the case study's
+#: are 78 (vessel, crane, wire nodes, thrusters, signals), the lowering's 15.
+CASE_STUDY_VALUES = 100
+LOWERING_VALUES = 30
+#: The figures each command draws, at most (a wind adds one).
+CASE_STUDY_FIGURES, LOWERING_FIGURES, DP_FIGURES = 8, 5, 4
+#: The lowering's settle at depth before its hold [s] (`studies.lowering.SETTLE`).
+LOWERING_SETTLE = 30.0
 
-    path = os.environ.get("VESSELSIM_CACHE_DIR") or str(
-        pathlib.Path.home() / ".cache" / "vesselsim" / "jax"
-    )
-    jax.config.update("jax_compilation_cache_dir", path)
-    # Small kernels too: a run compiles hundreds of them.
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    return path
+
+def case_study_bytes(duration: float, cases: int) -> int:
+    """The case study's outputs at most [bytes] (`outputs.estimated_bytes`, a factor of 2
+    included): results.nc ≈ (duration / `SAVE_INTERVAL` + 1) samples × `CASE_STUDY_VALUES`
+    × `cases` × 8 bytes (7.6 MB for both cases of 3000 s), and its figures."""
+    samples = math.ceil(duration / SAVE_INTERVAL) + 1
+    return _outputs().estimated_bytes(samples, CASE_STUDY_VALUES * cases, CASE_STUDY_FIGURES)
+
+
+def lowering_bytes(depth, start_height, speed, hold) -> int | None:
+    """The lowering's outputs at most [bytes], as `case_study_bytes`: its duration is the
+    payout ((start height + depth) / speed [m, m/s]), the settle and the hold [s]. None
+    where a value is not a usable number (the lowering's own checks refuse it next)."""
+    try:
+        values = [float(v) for v in (depth, start_height, speed, hold)]
+    except (TypeError, ValueError):
+        return None
+    if not all(math.isfinite(v) and v > 0 for v in values):
+        return None
+    depth, start_height, speed, hold = values
+    duration = (depth + start_height) / speed + LOWERING_SETTLE + hold
+    samples = math.ceil(duration / SAVE_INTERVAL) + 1
+    return _outputs().estimated_bytes(samples, LOWERING_VALUES, LOWERING_FIGURES)
+
+
+def dp_run_bytes() -> int:
+    """A DP run's outputs at most [bytes]: its figures and summary (no results.nc)."""
+    return _outputs().estimated_bytes(0, 0, DP_FIGURES)
 
 
 # --- What the commands print --------------------------------------------------------------
@@ -160,10 +221,12 @@ def _print_summary(summary: dict, out=sys.stdout) -> None:
 
 
 def _warn_failed(entries, prefix: str = "") -> None:
+    """Warn of the run's failed validity checks; the sea's were warned of up front, when
+    --force let the sea through (`options.check_sea_validity`), so they are not repeated."""
     from .studies import validity
 
-    for message in validity.failed(entries):
-        print(f"vesselsim: warning: {prefix}{message}", file=sys.stderr)
+    for message in validity.failed([e for e in entries if e["check"] != "sea"]):
+        ui.warn(f"{prefix}{message}")
 
 
 # --- demo ---------------------------------------------------------------------------------
@@ -204,10 +267,11 @@ def _dp_scenario(args, manoeuvre: bool):
 def run_dp_command(kind: str, args) -> dict:
     """`station-keeping` or `manoeuvre`: check, simulate the reference scenario of the
     options, print the summary, write figures + JSON to --out."""
-    import json
+    from .json_files import dumps
 
     duration = options.duration(args)
-    out = options.out_folder(args)  # replaced as a set when written
+    out = options.out_folder(args)  # claimed now, replaced as a set when written
+    _outputs().check_free_space("--out", out, dp_run_bytes())
     scenario = _dp_scenario(args, manoeuvre=kind == "manoeuvre")
     from .studies import dp_runs, figures, validity
 
@@ -226,8 +290,8 @@ def run_dp_command(kind: str, args) -> dict:
         run, scenario.model.hydro.hull
     )
     _warn_failed(summary["validity"])
-    with ui.replaced_folder("--out", out) as tmp:
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with _outputs().replaced_folder("--out", out) as tmp:
+        (tmp / "summary.json").write_text(dumps(summary), encoding="utf-8")  # NaN as null
         drawn = [
             ("fig15_position_heading_roll.png", figures.figure_positions),
             ("fig16_velocities.png", figures.figure_velocities),
@@ -239,7 +303,7 @@ def run_dp_command(kind: str, args) -> dict:
             fig = draw({kind: run})
             fig.savefig(tmp / name, dpi=110)
             figures.pyplot().close(fig)
-    names = ui.written_files(out)
+    names = _outputs().written_files(out)
     print(f"  wrote {len(names)} files to {out}/: {', '.join(names)}")
     return summary
 
@@ -333,7 +397,9 @@ def run_case_study_command(args) -> dict:
     if args.case not in CASE_CHOICES:
         raise ValueError(f"--case must be loaded, unloaded or both, got {args.case!r}")
     duration = options.duration(args)
-    out = options.out_folder(args)  # replaced as a set when written
+    out = options.out_folder(args)  # claimed now, replaced as a set when written
+    cases = 2 if args.case == "both" else 1
+    _outputs().check_free_space("--out", out, case_study_bytes(duration, cases))
     scenario = case_study_scenario(args)
     from .studies import case_study
     from .studies import io as case_study_io
@@ -372,7 +438,7 @@ def run_case_study_command(args) -> dict:
         )
     for case, values in result.summary.items():
         _warn_failed(values.get("validity", []), f"{case}: ")
-    names = ui.written_files(out)
+    names = _outputs().written_files(out)
     print(f"  wrote {len(names)} files to {out}/: {', '.join(names)}")
     return result.summary
 
@@ -381,11 +447,23 @@ def run_case_study_command(args) -> dict:
 
 
 def _lowering_arguments(parser) -> None:
+    # The bounds as `studies.lowering` states them (MIN_DEPTH, MIN_SPEED, MIN_HOLD,
+    # MAX_HOLD, MIN_START_HEIGHT), repeated so that the parser imports no model.
     parser.add_argument(
-        "--depth", type=float, default=50.0, metavar="M", help="payload depth to reach [m]"
+        "--depth",
+        type=float,
+        default=50.0,
+        metavar="M",
+        help="payload depth below the calm surface to reach [m], >= 1 and at most what the "
+        "drum's wire reaches at rest (default 50)",
     )
     parser.add_argument(
-        "--speed", type=float, default=0.5, metavar="M/S", help="payout speed [m/s] (0.5)"
+        "--speed",
+        type=float,
+        default=0.5,
+        metavar="M/S",
+        help="payout speed [m/s], in [0.01, 2.5]: at most the drive's rated line speed "
+        "(default 0.5)",
     )
     parser.add_argument(
         "--ahc",
@@ -394,14 +472,19 @@ def _lowering_arguments(parser) -> None:
         help="active heave compensation of the winch (default on)",
     )
     parser.add_argument(
-        "--hold", type=float, default=120.0, metavar="S", help="time held at depth [s] (120)"
+        "--hold",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="time held at depth [s], in [1, 86400] (default 120)",
     )
     parser.add_argument(
         "--start-height",
         type=float,
         default=5.0,
         metavar="M",
-        help="payload height above the calm surface at the start [m] (5)",
+        help="payload height above the calm surface at the start [m], >= 1 and at most its "
+        "height on 1 m of wire below the crane tip (default 5)",
     )
     options.add_sea_arguments(parser)
     options.add_load_arguments(parser, wire=False)  # the winch pays the wire out
@@ -409,30 +492,30 @@ def _lowering_arguments(parser) -> None:
     options.add_out_argument(parser, "results/lowering")
 
 
-def lowering_scenario(args):
-    """The scenario of `lowering`'s options, each checked once: the operation's own (its
-    speed and depth bounded by the default winch's drive and drum), then the sea, wind and
-    load (`vesselsim.options`); the operation is `scenario.lowering`."""
-    from .scenario import Lowering
-    from .winch import WinchParams
+#: The lowering's plan fields (`studies.lowering.PlanError.field`) as the command's options.
+PLAN_OPTIONS = {
+    "depth": "--depth",
+    "speed": "--speed",
+    "hold": "--hold",
+    "start_height": "--start-height",
+    "payload_mass": "--payload-mass",
+}
 
-    winch = WinchParams()
-    capacity, top_speed = float(winch.capacity), float(winch.max_line_speed)
-    ui.number("--depth", args.depth, low=0.0, low_open=True, unit="m")
-    if args.depth >= capacity:
-        # The tip is above the water: a depth of the drum's capacity needs more wire still.
-        raise ValueError(
-            f"--depth {args.depth:g} m needs more wire than the drum's capacity {capacity:g} m: "
-            f"--depth must be in (0, {capacity:g}) m"
-        )
-    ui.number("--speed", args.speed, low=0.0, high=top_speed, low_open=True, unit="m/s")
-    ui.number("--hold", args.hold, low=0.0, high=options.RANGES["--duration"].high,
-              low_open=True, unit="s")  # fmt: skip
-    ui.number("--start-height", args.start_height, low=0.0, low_open=True, unit="m")
-    payload_mass, _ = options.load(args)
-    sea = options.sea(args)
-    wind = options.wind(args)
-    from .reference import reference_scenario
+
+def lowering_scenario(args):
+    """The scenario of `lowering`'s options, each checked once, all before any solve is
+    compiled. First what needs no model (`studies.lowering.check_numbers`, plain Python):
+    --speed up to the default winch's rated line speed, --hold, and --depth and
+    --start-height finite, at least 1 m and within the drum's wire; the sea, wind and
+    load (`vesselsim.options`). Then, on the built scenario, --depth against the drum's
+    wire, --payload-mass against the drive at that depth and --speed, and --start-height
+    against the crane tip (`studies.lowering.check_plan`: this vessel's and winch's
+    statics, a second or two once the static equilibrium's program is stored). A refusal
+    names the option as typed (`PLAN_OPTIONS`) and its range for this vessel and winch;
+    the statics' range lies within the first checks', so the two never disagree. The
+    operation is `scenario.lowering`."""
+    from .scenario import Lowering
+    from .studies import lowering
 
     plan = Lowering(
         depth=float(args.depth),
@@ -441,19 +524,46 @@ def lowering_scenario(args):
         start_height=float(args.start_height),
         ahc=bool(args.ahc),
     )
-    return reference_scenario(
-        sea=sea, wind=wind, manoeuvre=False, payload_mass=payload_mass, lowering=plan
-    )
+    try:
+        lowering.check_numbers(plan)
+        payload_mass, _ = options.load(args)
+        sea = options.sea(args)
+        wind = options.wind(args)
+        from .reference import reference_scenario
+
+        scenario = reference_scenario(
+            sea=sea, wind=wind, manoeuvre=False, payload_mass=payload_mass, lowering=plan
+        )
+        lowering.check_plan(scenario)
+    except lowering.PlanError as err:
+        raise ValueError(err.named(PLAN_OPTIONS)) from None
+    return scenario
 
 
 def run_lowering_command(args) -> dict:
-    """`lowering`: check, run, print the summary table, write results.nc, summary.json,
-    figures and report.md to --out."""
-    out = options.out_folder(args)  # replaced as a set when written
-    scenario = lowering_scenario(args)
-    from .studies import lowering, lowering_io
+    """`lowering`: check (`lowering_scenario`), run, print the summary table, write
+    results.nc, summary.json, figures and report.md to --out; returns the summary.
 
+    The run's failed checks (`summary["validity"]`) are warnings on stderr, but for the
+    winch's `validity.OPERATION_CHECKS`: the drum paid out more wire than it holds
+    (`drum`), the payload went deeper than asked (`payload_path`) or did not end at the
+    depth (`depth_reached`). Those mean the lowering did not happen as asked, and the
+    outputs describe another operation than the one asked for: the files are still
+    written (they show the run as it went), one stderr line says the lowering did not
+    happen as asked and why, and the command exits 3 (`ui.EXIT_SOLVE`,
+    `lowering_command`). A line speed or drive power past the drive's rating, like the
+    sea's and the DP's checks, leaves the payload where it was asked and the results
+    standing, less certain: a warning, exit 0.
+    """
+    out = options.out_folder(args)  # claimed now, replaced as a set when written
+    # On before the checks: their statics' program is then stored (`vesselsim.programs`).
     enable_compilation_cache()
+    scenario = lowering_scenario(args)
+    needed = lowering_bytes(args.depth, args.start_height, args.speed, args.hold)
+    if needed is not None:
+        _outputs().check_free_space("--out", out, needed)
+    from .studies import lowering, lowering_io, validity
+
     plan = scenario.lowering
     mass = float(scenario.model.wire.payload.mass)
     print(
@@ -472,10 +582,25 @@ def run_lowering_command(args) -> dict:
         f"factor {s['real_time_factor']:.1f} (simulated s per wall s, compile excluded), "
         f"jax {s['jax_version']} on {s['backend']} ({s['cpu']})"
     )
-    _warn_failed(s.get("validity", []))
-    names = ui.written_files(out)
+    entries = s.get("validity", [])
+    not_done = validity.operation_failed(entries)
+    _warn_failed([e for e in entries if e not in not_done])
+    names = _outputs().written_files(out)
     print(f"  wrote {len(names)} files to {out}/: {', '.join(names)}")
+    if not_done:
+        why = "; ".join(e["message"] for e in not_done)
+        print(f"{ui.prog()}: error: the lowering did not happen as asked: {why}", file=sys.stderr)
     return s
+
+
+def lowering_command(args) -> int:
+    """`vesselsim lowering`: `run_lowering_command`, exit 3 (`ui.EXIT_SOLVE`) where the
+    lowering did not happen as asked (`validity.operation_failed`), else 0."""
+    from .studies import validity
+
+    summary = run_lowering_command(args)
+    failed = validity.operation_failed(summary.get("validity", []))
+    return ui.EXIT_SOLVE if failed else ui.EXIT_OK
 
 
 # --- The command ----------------------------------------------------------------------------
@@ -504,7 +629,7 @@ BUILTIN: tuple[Command, ...] = (
         "lowering",
         "lower the payload through the splash zone to a depth with the winch",
         _lowering_arguments,
-        _returns_ok(lambda args: run_lowering_command(args)),
+        lambda args: lowering_command(args),
         "The winch lowers the payload (hanging at rest in air) through the splash zone to "
         "a set depth below the calm surface and holds it there, with or without active "
         "heave compensation, the vessel on DP station keeping in the reference sea and "
@@ -537,14 +662,13 @@ def plugin_commands() -> list:
     warning on stderr."""
     taken = {c.name for c in BUILTIN}
     found = []
-    for point in entry_points(group=COMMANDS_GROUP):
+    for point in _entry_points():
         try:
             command = point.load()
         except Exception as err:  # a broken plugin must not take the other commands down
-            print(
-                f"vesselsim: warning: the command {point.name!r} ({point.value}) did not load: "
-                f"{type(err).__name__}: {err}",
-                file=sys.stderr,
+            ui.warn(
+                f"the command {point.name!r} ({point.value}) did not load: "
+                f"{type(err).__name__}: {err}"
             )
             continue
         if command.name in taken:
@@ -582,10 +706,29 @@ def main(argv: list[str] | None = None) -> int:
     return ui.EXIT_OK if code is None else int(code)
 
 
+def command_prog(argv: list[str]) -> str:
+    """The command as the user typed it, the prefix of its messages: "vesselsim
+    case-study" for a subcommand this library or an entry point has, else "vesselsim"."""
+    given = next((a for a in argv if not a.startswith("-")), None)
+    if given is None:
+        return "vesselsim"
+    known = {c.name for c in BUILTIN} | {p.name for p in _entry_points()}
+    return f"vesselsim {given}" if given in known else "vesselsim"
+
+
+def run(argv: list[str] | None = None, *, interrupt: bool = False) -> int:
+    """`main(argv)` under `vesselsim.user_input.run_command`, its messages prefixed with the
+    command as typed (`command_prog`); the exit code."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return ui.run_command(command_prog(argv), main, argv, interrupt=interrupt)
+
+
 def console_main() -> int:
     """The installed `vesselsim` command and `python -m vesselsim`.
 
-    For this library's commands, turns equinox's runtime error checks into NaNs
+    SIGINT and SIGTERM are taken first (`vesselsim.user_input.watch_signals`), before any
+    model code is imported: a signal at any moment ends the command with one line. For
+    this library's commands, turns equinox's runtime error checks into NaNs
     (EQX_ON_ERROR=nan) before equinox is imported, unless the user chose a mode. The only
     checks in our solves are diffrax's checks that the save times are increasing and
     inside [t0, t1]; as runtime checks they are host callbacks, and JAX does not write a
@@ -595,9 +738,10 @@ def console_main() -> int:
     (`simulate.check_run`). Other packages' commands run in the mode they ran in before.
     """
     given = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
+    ui.watch_signals(f"vesselsim {given}" if given else "vesselsim")  # `run` checks the name
     if given in {c.name for c in BUILTIN} and "equinox" not in sys.modules:
         os.environ.setdefault("EQX_ON_ERROR", "nan")
-    return ui.run_command("vesselsim", main, interrupt=True)
+    return run(sys.argv[1:], interrupt=True)
 
 
 if __name__ == "__main__":

@@ -18,20 +18,21 @@ The groups:
   `wind` builds a `vesselsim.scenario.WindSpec`, `wind_speeds` checks a list).
 - load: --payload-mass, --wire-length (`add_load_arguments`, `load`).
 - run: --duration (`add_duration_argument`, `duration`), --horizon (`horizon`).
-- output folder: --out (`add_out_argument`, `out_folder`): a folder the run replaces as
-  a set (`vesselsim.user_input.check_replaceable`).
+- output folder: --out (`add_out_argument`, `out_folder`): a folder the run claims up
+  front and replaces as a set (`vesselsim.outputs`).
 - cluster: --workers, --scheduler (`add_cluster_arguments`, `cluster`).
 
 No command takes the solver's tolerances, so there is no solver group.
 
 One range per option, whichever command takes it: Hs in [0, 30] m (above 30 m no sea on
-record; a steep one is refused by the validity check, not by the range), Tp in (0, 100] s
-(outside the discretised band it is the validity check that speaks), a wave direction in
-[-360, 360] deg and a wind direction any finite angle (both wrapped onto the compass), the
-mean wind in [0, 70] m/s, the payload's dry mass in (0, 1e6] kg (no payload is the
-unloaded case, not a zero mass), the wire in [5, 250] m (the lumped elements stiffen as
-1/l; the drum holds 300 m and a compensating winch needs some of it to pay out), simulated
-time in (0, 86400] s and a cost or statistics horizon in [1, 86400] s.
+record; a steep one is refused by the validity check, not by the range), Tp in [1, 100] s
+(shorter waves are ripples; outside the discretised band it is the validity check that
+speaks), a wave and a wind direction in [-360, 360] deg (both wrapped onto the compass), the mean
+wind in [0, 70] m/s, the payload's dry mass in [10, 1e6] kg (no payload is the unloaded
+case, not a zero mass; below 10 kg the wire's own steel is the load), the wire in [5, 250]
+m (the lumped elements stiffen as 1/l; the drum holds 300 m and a compensating winch needs
+some of it to pay out), simulated time in [1, 86400] s and a cost or statistics horizon in
+[1, 86400] s.
 
 This module imports no model code, so that `vesselsim X --help` stays quick; the checks
 import what they build when they run.
@@ -100,7 +101,9 @@ def _table(*ranges: Range) -> dict[str, Range]:
 RANGES: dict[str, Range] = _table(
     # sea
     Range(("--hs",), 0.0, 30.0, unit="m", help="significant wave height"),
-    Range(("--tp",), 0.0, 100.0, low_open=True, unit="s", help="peak period"),
+    # Below 1 s the waves are ripples 1.6 m long (g Tp² / 2π), no sea a vessel feels; from
+    # 1 s up, Tp outside the discretised band is the validity check's (--force).
+    Range(("--tp",), 1.0, 100.0, unit="s", help="peak period"),
     Range(
         ("--waves-from", "--heading"),
         -360.0,
@@ -118,29 +121,35 @@ RANGES: dict[str, Range] = _table(
     ),
     # wind
     Range(("--wind-speed",), 0.0, 70.0, unit="m/s", help="1-hour mean wind speed at 10 m"),
+    # One turn either way, as for the waves: past it a float's angle loses its degrees
+    # (1e308 mod 360 is noise), and no one means a wind from 10 turns round.
     Range(
         ("--wind-from",),
+        -360.0,
+        360.0,
         unit="deg",
-        help="direction the wind comes from (compass; any finite angle, wrapped into [0, 360))",
+        help="direction the wind comes from (compass, wrapped into [0, 360))",
     ),
     Range(
         ("--wind-relative",),
+        -360.0,
+        360.0,
         unit="deg",
-        help="direction the wind comes from relative to the bow (any finite angle, wrapped "
-        "into [0, 360))",
+        help="direction the wind comes from relative to the bow (wrapped into [0, 360))",
     ),
     # load
+    # From 10 kg: below it the wire's own steel (a few kg a metre) is the load.
     Range(
         ("--payload-mass",),
-        0.0,
+        10.0,
         1e6,
-        low_open=True,
         unit="kg",
         help="dry mass of the steel payload on the wire",
     ),
     Range(("--wire-length",), 5.0, 250.0, unit="m", help="wire paid out to the payload"),
     # run
-    Range(("--duration",), 0.0, 86_400.0, low_open=True, unit="s", help="simulated time"),
+    # From 1 s: the studies save every 0.5 s or so, and a shorter run has no statistics.
+    Range(("--duration",), 1.0, 86_400.0, unit="s", help="simulated time"),
     Range(("--horizon",), 1.0, 86_400.0, unit="s", help="simulated time of each member"),
     # cluster (the upper end is the CPUs this process may use: `cluster`)
     Range(("--workers",), 1, None, integer=True, help="local worker processes, one CPU each"),
@@ -213,10 +222,11 @@ def add_sea_arguments(
     )
 
 
-def check_sea_validity(pairs, force: bool, prog: str = "vesselsim", gamma=None) -> list[str]:
+def check_sea_validity(pairs, force: bool, prog: str | None = None, gamma=None) -> list[str]:
     """The range-of-validity issues of the JONSWAP seas `pairs` ((Hs [m], Tp [s]), γ
     `gamma`, default the `Sea`'s): refused (ValueError naming --hs and --tp) unless
-    `force`, in which case each is printed as a warning on stderr; returns them."""
+    `force`, in which case each is printed as a warning on stderr, prefixed with `prog`
+    (None: the running command, `user_input.prog`); returns them."""
     from .hydro.sea import sea_validity
     from .scenario import Sea
 
@@ -238,11 +248,11 @@ def check_sea_validity(pairs, force: bool, prog: str = "vesselsim", gamma=None) 
         where = f"--hs {h:g} m, --tp {t:g} s: " if len(pairs) > 1 else ""
         warnings += [where + issue for issue in issues]
     for warning in warnings:
-        print(f"{prog}: warning: {warning}", file=sys.stderr)
+        print(f"{prog or ui.prog()}: warning: {warning}", file=sys.stderr)
     return warnings
 
 
-def sea(args, prog: str = "vesselsim"):
+def sea(args, prog: str | None = None):
     """The `vesselsim.scenario.Sea` of a command's sea options, every one checked (the
     table's ranges, then the range of validity: `check_sea_validity`). The direction is
     wrapped onto the compass, [0, 360)."""
@@ -399,8 +409,12 @@ def add_out_argument(parser, default: str) -> None:
 
 
 def out_folder(args):
-    """--out: absent, empty, or an earlier run's folder (`user_input.check_replaceable`)."""
-    return ui.check_replaceable("--out", args.out)
+    """--out: absent, empty, or an earlier run's folder, claimed for this run's whole life
+    (`vesselsim.outputs.claim`: the user's files and a folder another run is writing are
+    refused here, up front, before anything is built)."""
+    from .outputs import claim
+
+    return claim("--out", args.out)
 
 
 # --- cluster ------------------------------------------------------------------------------

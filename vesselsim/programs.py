@@ -21,6 +21,7 @@ unless EQX_ON_ERROR=nan), it is `equinox.filter_jit` of `fn`.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import inspect
@@ -99,11 +100,24 @@ def _load_or_export(fn, name, key, store, treedef, static, leaves):
             blob = pickle.dumps((serialised, out_structure))
         except (ValueError, NotImplementedError, TypeError, AttributeError, pickle.PicklingError):
             return None
+        _store_blob(store, path, blob)
+    return export.deserialize(serialised), out_structure
+
+
+def _store_blob(store: pathlib.Path, path: pathlib.Path, blob: bytes) -> None:
+    """Keep `blob` at `path`, whole or not at all; a store that cannot take it (a full
+    disk) costs this run only the store: one warning for the run, no partial file."""
+    partial = path.with_suffix(f".{os.getpid()}.tmp")
+    try:
         store.mkdir(parents=True, exist_ok=True)
-        partial = path.with_suffix(f".{os.getpid()}.tmp")
         partial.write_bytes(blob)
         partial.replace(path)  # atomic: a concurrent reader sees all or nothing
-    return export.deserialize(serialised), out_structure
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            partial.unlink()
+        from .compilation_cache import cache_failed, os_reason
+
+        cache_failed(str(store.parent), os_reason(err), during=True)
 
 
 def stored_program(fn: Callable, name: str) -> Callable:

@@ -29,6 +29,7 @@ from jaxtyping import Array, Float
 from . import ports
 from . import validation as check
 from .control.crane import CraneController, default_crane_controller
+from .errors import SimulationError  # one class, light to import (`vesselsim.errors`)
 from .hydro.model import Environment
 from .kinematics import beta
 from .multibody import Multibody, check_coordinates, mass_matrix
@@ -54,10 +55,6 @@ from .wire import WireState
 
 QuasiForce = Callable[[Array, Array, Array, Any], Array]
 """forces(t, q, omega, args) -> τ (n,): body-frame force, torque about the origin, joints."""
-
-
-class SimulationError(RuntimeError):
-    """A solve failed (step-size collapse, too many steps) or produced non-finite values."""
 
 
 class Trajectory(eqx.Module):

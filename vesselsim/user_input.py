@@ -1,29 +1,36 @@
-"""The user surface's checks, exit codes and interrupts, shared by `vesselsim` and the
+"""The user surface's checks, exit codes and signals, shared by `vesselsim` and the
 `tuning` commands.
 
 Every command checks its arguments here, up front, before a model is built or a solve
 compiled: numbers finite and in range (`number`, `integer`, `seed`), paths readable or
 writable (`input_file`, `output_file`, `output_folder`). A failed check is a `ValueError`
 that names the argument, its allowed range and unit, and the value given. The options
-several commands share, and their one table of ranges, are `vesselsim.options`'.
+several commands share, and their one table of ranges, are `vesselsim.options`'; output
+folders (ownership by manifest, the lock of a run, the swap of a whole set) are
+`vesselsim.outputs`'.
 
-`run_command` turns every expected failure into one line on stderr and an exit code:
+`run_command` turns every expected failure into one line on stderr, prefixed with the
+command as typed ("vesselsim case-study: error: ..."), and an exit code:
 
-* `EXIT_INPUT` (2): bad input (`ValueError`, or an `OSError` on a path the user gave);
-* `EXIT_SOLVE` (3): a solve failed or diverged (`vesselsim.simulate.SimulationError`);
-* `EXIT_INTERRUPTED` (130): SIGINT (Ctrl-C).
+* `EXIT_INPUT` (2): bad input (`ValueError`, or an `OSError` on a path the user gave, a
+  full disk among them);
+* `EXIT_SOLVE` (3): a solve failed or diverged (`vesselsim.errors.SimulationError`);
+* `EXIT_INTERRUPTED` (130): SIGINT (Ctrl-C);
+* `EXIT_TERMINATED` (143): SIGTERM (kill, a batch system's time limit).
 
-Anything else is a bug and keeps its traceback. With `interrupt=True` (the installed
-commands) SIGINT is taken by a watcher thread, so a long compiled solve, which holds the
-main thread inside XLA where Python's own handler cannot run, still ends within a second:
-the watcher removes the partial outputs registered with `partial_output` and exits.
+Anything else is a bug and keeps its traceback. The installed commands take SIGINT and
+SIGTERM on a watcher thread from their first instant (`watch_signals`, before any heavy
+import), so that a signal at any moment, inside a compiled solve or an import, ends the
+process within a second with one line and no traceback: the watcher waits for a commit
+under way (`COMMIT_LOCK`), removes the partial outputs registered with `partial_output`
+and the run's lock files, and exits. Files are written whole or not at all
+(`written_atomically`, `write_file_atomically`).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import fnmatch
 import math
 import os
 import pathlib
@@ -33,10 +40,13 @@ import sys
 import tempfile
 import threading
 
+from .errors import SimulationError
+
 EXIT_OK = 0
 EXIT_INPUT = 2
 EXIT_SOLVE = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 #: Seeds are unsigned 32-bit integers, the range `jax.random.key` and NumPy both take.
 SEED_MAX = 2**32 - 1
@@ -166,32 +176,153 @@ class ArgumentParser(argparse.ArgumentParser):
     """An `argparse.ArgumentParser` whose errors (an unknown option, a value that is not a
     number, a choice not offered) are a `ValueError` naming the argument, so that
     `run_command` prints them as its one line and exits 2, not argparse's usage text.
-    --help still prints the help and exits 0. Subcommands' parsers are of the same class."""
+    --help still prints the help and exits 0. Subcommands' parsers are of the same class.
+
+    An option given twice is refused (argparse would keep the last silently): under one
+    spelling or two (--waves-from 10 --heading 20), abbreviated (--dur 5 --duration 6) or
+    as a --x/--no-x pair. One option with several values (--hs 1 2 3) is given once;
+    options meant to repeat (argparse's count and append actions) may."""
+
+    #: Actions meant to be given more than once (-v -v, --tag a --tag b), and --help and
+    #: --version, which end the parse.
+    REPEATABLE = (
+        argparse._CountAction,
+        argparse._AppendAction,  # and argparse's extend, its subclass
+        argparse._AppendConstAction,
+        argparse._HelpAction,
+        argparse._VersionAction,
+    )
+    #: Action class -> its subclass that reports each time it is taken (`_report_takes`).
+    _reporting: dict[type, type] = {}
 
     def error(self, message):
         raise ValueError(message)
 
+    def parse_known_args(self, args=None, namespace=None):
+        """argparse's parse, each option taken at most once (`_take`)."""
+        for action in self._actions:
+            self._report_takes(action)
+        self._taken: dict[argparse.Action, tuple[str | None, object]] = {}
+        return super().parse_known_args(args, namespace)
 
-# --- Partial outputs and interrupts ------------------------------------------------------
+    @classmethod
+    def _report_takes(cls, action: argparse.Action) -> None:
+        """Make `action` report to the parser each time argparse takes it.
+
+        The action is the one place where argparse says which option was taken, under
+        which spelling (an alias, a --no- form; an abbreviation as the option it stands
+        for) and with which values, whichever way it was added (a group, a parent parser,
+        a class or a registered name); its class becomes a subclass that reports first."""
+        kind = type(action)
+        if (
+            not action.option_strings
+            or isinstance(action, cls.REPEATABLE)
+            or kind in cls._reporting.values()
+        ):
+            return
+        if kind not in cls._reporting:
+
+            def __call__(self, parser, namespace, values, option_string=None):
+                take = getattr(parser, "_take", None)
+                if take is not None:
+                    take(self, option_string, values)
+                kind.__call__(self, parser, namespace, values, option_string)
+
+            attrs = {"__call__": __call__, "__doc__": kind.__doc__}
+            cls._reporting[kind] = type(kind.__name__, (kind,), attrs)
+        action.__class__ = cls._reporting[kind]
+
+    @staticmethod
+    def _shown(values) -> str:
+        """An option's values as the user wrote them, near enough: floats as %g."""
+        items = values if isinstance(values, list) else [] if values is None else [values]
+        return " ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in items)
+
+    def _take(self, action, option_string, values) -> None:
+        """Note that `action` was given (as `option_string`, with `values`); a second time
+        is an error naming the option as typed and both values."""
+        if action not in self._taken:
+            self._taken[action] = (option_string, values)
+            return
+        first, before = self._taken[action]
+        if first == option_string:
+            name = option_string
+            both = f"{self._shown(before)}, then {self._shown(values)}"
+        else:
+            name = "/".join(action.option_strings)
+            both = f"{first} {self._shown(before)}".strip() + ", then "
+            both += f"{option_string} {self._shown(values)}".strip()
+        given = f" ({both})" if both != ", then " else ""
+        self.error(f"{name} is given twice{given}; give it once")
+
+
+# --- Messages ------------------------------------------------------------------------------
+
+_PROG = ["vesselsim"]
+_SAID: set[str] = set()
+
+
+def prog() -> str:
+    """The running command as the user typed it ("vesselsim case-study"): the prefix of
+    every message (`run_command` sets it)."""
+    return _PROG[0]
+
+
+def set_prog(name: str) -> None:
+    """Make `name` the prefix of the messages (`prog`)."""
+    _PROG[0] = name
+
+
+def warn(message: str, once: str | None = None) -> None:
+    """One warning line on stderr, "<prog>: warning: <message>"; once: a key, and a second
+    warning of the same key in this process is not printed (a failure that repeats per
+    kernel, say)."""
+    if once is not None:
+        if once in _SAID:
+            return
+        _SAID.add(once)
+    print(f"{prog()}: warning: {message}", file=sys.stderr, flush=True)
+
+
+# --- Partial outputs and signals -----------------------------------------------------------
 
 _PARTIAL: set[pathlib.Path] = set()
 _PARTIAL_LOCK = threading.Lock()
+#: Held while an output is made, registered or committed (a folder swapped in by renames):
+#: the signal watcher takes it before it cleans up, so that a signal waits for a commit to
+#: finish and never finds an output half made or half swapped.
+COMMIT_LOCK = threading.Lock()
+#: What the watcher runs after the partial outputs are gone (`at_signal_exit`).
+_AT_SIGNAL: list = []
+#: Set once the watcher ends the process: the main thread then stays quiet.
+_ENDING = threading.Event()
+_WATCHING = [False]
 
 
 def _remove(path: pathlib.Path) -> None:
-    if path.is_dir():
-        shutil.rmtree(path, ignore_errors=True)
+    if path.is_dir() and not path.is_symlink():
+        # The main thread may still be writing into it while the signal watcher removes it.
+        for _ in range(10):
+            shutil.rmtree(path, ignore_errors=True)
+            if not path.exists():
+                break
     else:
         with contextlib.suppress(OSError):
             path.unlink()
 
 
 def _remove_partial() -> None:
-    """Remove every registered partial output (the interrupt watcher's last act)."""
+    """Remove every registered partial output (the signal watcher's cleanup)."""
     with _PARTIAL_LOCK:
         for path in list(_PARTIAL):
             _remove(path)
         _PARTIAL.clear()
+
+
+def at_signal_exit(callback) -> None:
+    """Run `callback()` when a signal ends the process, after the partial outputs are
+    removed and under `COMMIT_LOCK` (`vesselsim.outputs` removes its lock files so)."""
+    _AT_SIGNAL.append(callback)
 
 
 @contextlib.contextmanager
@@ -218,13 +349,17 @@ def written_atomically(path):
     file). The folder is made if need be; yields the temporary path."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    os.close(fd)
-    # mkstemp makes the file private (0600); the output gets the usual permissions.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    with partial_output(pathlib.Path(tmp)) as tmp_path:
+    stack = contextlib.ExitStack()
+    # Made and registered in one step: a signal in between would leave it behind.
+    with COMMIT_LOCK:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+        os.close(fd)
+        tmp_path = stack.enter_context(partial_output(pathlib.Path(tmp)))
+    with stack:
+        # mkstemp makes the file private (0600); the output gets the usual permissions.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp_path, 0o666 & ~umask)
         yield tmp_path
         os.replace(tmp_path, path)
 
@@ -236,148 +371,118 @@ def write_file_atomically(path: pathlib.Path, text: str) -> pathlib.Path:
     return pathlib.Path(path)
 
 
-def _watch_interrupts(prog: str) -> bool:
-    """Take SIGINT on a watcher thread, which removes the partial outputs and exits at once.
+#: The signals that end a command: SIGINT (Ctrl-C) exits 130, SIGTERM (kill, a batch
+#: system's time limit) 143, 128 + the signal's number as a shell reports it.
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _end(signum: int) -> None:
+    """The watcher's last act: one line, the partial outputs and lock files removed once
+    no commit is under way, then the process ends with 128 + signum."""
+    _ENDING.set()
+    # What the run printed so far stays printed (os._exit flushes nothing).
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    line = f"{prog()}: interrupted ({signal.Signals(signum).name})\n"
+    with contextlib.suppress(OSError):
+        os.write(2, line.encode())  # not through sys.stderr, whose lock a writer may hold
+    # A commit in progress finishes first; none starts after (it waits on the lock).
+    COMMIT_LOCK.acquire()
+    _remove_partial()
+    for callback in _AT_SIGNAL:
+        with contextlib.suppress(Exception):
+            callback()
+    os._exit(128 + signum)
+
+
+def watch_signals(name: str | None = None) -> bool:
+    """Take SIGINT and SIGTERM on a watcher thread, which removes the partial outputs and
+    the lock files and exits at once (130, 143); name: the messages' prefix (`set_prog`).
+    Install it first thing: from then on a signal at any moment, imports included, ends
+    the command with one line and no traceback. Installing it again only sets the name.
 
     Python runs its signal handlers in the main thread only, between bytecodes; during a
     compiled solve the main thread waits inside XLA, so a KeyboardInterrupt would come only
-    when the solve returns (minutes, for a slow sea). The C-level handler, though, writes
-    every caught signal's number to the wakeup fd (`signal.set_wakeup_fd`) in whatever
-    thread receives it; the watcher blocks on that pipe. False (and Python's usual
-    KeyboardInterrupt) where SIGINT is ignored (a background job) or off the main thread.
+    when the solve returns (minutes, for a slow sea), and during an import it can be
+    swallowed by a library's bare `except`. The C-level handler, though, writes every
+    caught signal's number to the wakeup fd (`signal.set_wakeup_fd`) in whatever thread
+    receives it; the watcher blocks on that pipe, and the Python-level handlers do
+    nothing. False (Python's usual behaviour) off the main thread, or where both signals
+    are ignored (a background job's SIGINT); an ignored signal stays ignored.
     """
+    if name is not None:
+        set_prog(name)
+    if _WATCHING[0]:
+        return True
     if threading.current_thread() is not threading.main_thread():
         return False
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    taken = [s for s in SIGNALS if signal.getsignal(s) is not signal.SIG_IGN]
+    if not taken:
         return False
     read_end, write_end = os.pipe()
     os.set_blocking(write_end, False)
 
     def watch():
         while True:
-            if signal.SIGINT in os.read(read_end, 64):
-                print(f"{prog}: interrupted", file=sys.stderr, flush=True)
-                _remove_partial()
-                os._exit(EXIT_INTERRUPTED)
+            caught = os.read(read_end, 64)
+            for signum in taken:
+                if signum in caught:
+                    _end(signum)
 
     signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
     # The watcher ends the process; the main thread must not race it with a
     # KeyboardInterrupt of its own (a second message, half-done cleanup).
-    signal.signal(signal.SIGINT, lambda signum, frame: None)
-    threading.Thread(target=watch, name="sigint-watcher", daemon=True).start()
+    for signum in taken:
+        signal.signal(signum, lambda signum, frame: None)
+    threading.Thread(target=watch, name="signal-watcher", daemon=True).start()
+    _WATCHING[0] = True
     return True
+
+
+def _quiet_if_ending() -> None:
+    """Once the watcher ends the process, the main thread waits for it: a write failing
+    under its cleanup must not print an error of its own, nor exit with another code."""
+    if _ENDING.is_set():
+        threading.Event().wait()
 
 
 def run_command(prog: str, main, argv=None, *, interrupt: bool = False) -> int:
     """Run `main(argv)` and map its expected failures to one line and an exit code (see
-    the module docstring). interrupt: watch for SIGINT on a thread (installed commands
-    only: it changes the process's signal mask)."""
-    from .simulate import SimulationError
-
+    the module docstring); `prog` (the command as typed, "vesselsim case-study") prefixes
+    every message. interrupt: watch for SIGINT and SIGTERM on a thread (installed commands
+    only: it changes the process's signal handling; `watch_signals`). The output folders
+    the run claimed (`vesselsim.outputs.claim`) are released when it returns."""
+    set_prog(prog)
     if interrupt:
-        _watch_interrupts(prog)
+        watch_signals(prog)
+    from . import outputs
+
+    claimed = set(outputs.claimed())
     try:
         return main(argv)
     except KeyboardInterrupt:
+        _quiet_if_ending()
         _remove_partial()
-        print(f"{prog}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted (SIGINT)", file=sys.stderr)
         return EXIT_INTERRUPTED
     except SimulationError as err:
+        _quiet_if_ending()
         print(f"{prog}: error: the solve failed: {err}", file=sys.stderr)
         return EXIT_SOLVE
     except ValueError as err:
+        _quiet_if_ending()
         print(f"{prog}: error: {err}", file=sys.stderr)
         return EXIT_INPUT
     except OSError as err:
+        _quiet_if_ending()
         where = f" {err.filename!r}" if err.filename else ""
         print(f"{prog}: error:{where} {err.strerror or err}", file=sys.stderr)
         return EXIT_INPUT
-
-
-#: The file in an output folder that lists what the run wrote there (one name a line).
-MANIFEST = ".vesselsim-outputs"
-#: What the commands write into their output folders: a folder holding only such files
-#: (an earlier release's run, from before the manifest) counts as an earlier run too.
-RUN_FILES = (
-    "results.nc",
-    "summary.json",
-    "report.md",
-    "fig*.png",
-    "members.csv",
-    "members.nc",
-    "study.json",
-    "members/*.json",
-    "members/*.nc",
-    # What a killed study (SIGKILL, a lost machine) can leave of a member being written.
-    "members/.*.partial",
-    "members/*.nc.partial",
-    "operability.csv",
-    "operability.png",
-)
-
-
-def _listing(folder: pathlib.Path) -> list[str]:
-    return sorted(
-        str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() and p.name != MANIFEST
-    )
-
-
-def check_replaceable(name: str, folder) -> pathlib.Path:
-    """An output folder a run may fill: absent, empty, or holding only what an earlier run
-    wrote (its `MANIFEST`, or only `RUN_FILES` names), which the new run replaces as a
-    set. A folder with other files is refused, so that no run deletes or mixes with files
-    it did not write."""
-    folder = output_folder(name, folder)
-    if not folder.exists():
-        return folder
-    present = _listing(folder)
-    if not present:
-        return folder
-    manifest = folder / MANIFEST
-    listed = set(manifest.read_text().split("\n")) if manifest.is_file() else set()
-    foreign = [
-        f
-        for f in present
-        if f not in listed and not any(fnmatch.fnmatchcase(f, pattern) for pattern in RUN_FILES)
-    ]
-    if foreign:
-        shown = ", ".join(foreign[:3]) + (" …" if len(foreign) > 3 else "")
-        raise ValueError(
-            f"{name} {str(folder)!r} holds files that no vesselsim run wrote ({shown}); "
-            "give an empty or new folder"
-        )
-    return folder
-
-
-@contextlib.contextmanager
-def replaced_folder(name: str, folder):
-    """Yield a fresh temporary folder beside `folder` to write a run's outputs into; on
-    success it replaces `folder` as a whole (with a `MANIFEST` of its files), so the folder
-    holds exactly this run's files. On failure or interrupt the temporary folder goes and
-    `folder` is left as it was."""
-    folder = check_replaceable(name, folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = pathlib.Path(
-        tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent)
-    )
-    # mkdtemp makes the folder private (0700); the results get the usual permissions.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)
-    with partial_output(tmp):
-        yield tmp
-        check_replaceable(name, folder)
-        (tmp / MANIFEST).write_text("\n".join(_listing(tmp)) + "\n")
-        old = None
-        if folder.exists():
-            old = tmp.with_name(tmp.name.replace(".partial", ".old"))
-            os.rename(folder, old)
-        os.rename(tmp, folder)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-
-
-def written_files(folder) -> list[str]:
-    """The files a run left in `folder`, from its `MANIFEST` (relative names)."""
-    manifest = pathlib.Path(folder) / MANIFEST
-    return [line for line in manifest.read_text().split("\n") if line]
+    except BaseException:
+        _quiet_if_ending()
+        raise
+    finally:
+        _quiet_if_ending()
+        for folder in set(outputs.claimed()) - claimed:
+            outputs.release(folder)

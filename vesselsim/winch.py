@@ -105,6 +105,15 @@ class WinchParams(eqx.Module):
         check.check_fields(self, _WINCH_CHECKS)
 
 
+def rating(name: str, winch: WinchParams | None = None) -> float:
+    """The number `name` of `winch` [its unit], or of the default winch (None) read off the
+    field's default: the checks made before a model is built construct no arrays, and so
+    compile nothing."""
+    if winch is None:
+        return float(WinchParams.__dataclass_fields__[name].default)
+    return float(getattr(winch, name))
+
+
 class WinchState(eqx.Module):
     """What integrates in the winch (scalars).
 

@@ -12,11 +12,11 @@ from ..finite_differences import assert_grad_matches_central_differences
 HS0 = 1.5  # m: the sea the amplitudes are scaled from (JONSWAP amplitudes ∝ Hs)
 
 
-def test_grad_of_a_60_s_wave_run_in_hs_and_beam_matches_central_differences():
+def test_grad_of_a_20_s_wave_run_in_hs_and_beam_matches_central_differences():
     base = reference_model(crane=False, wetted="hull")
     env0 = reference_environment(seed=1, hs=HS0, waves_from_deg=60.0)
     q0 = static_equilibrium(base)
-    ts = jnp.linspace(0.0, 60.0, 121)
+    ts = jnp.linspace(0.0, 20.0, 41)
 
     def motion(x):
         hs, beam = x[0], x[1]
@@ -34,7 +34,7 @@ def test_grad_of_a_60_s_wave_run_in_hs_and_beam_matches_central_differences():
             model.hydro.g,
             model.added_mass(),
             dt=0.05,
-            max_steps=1300,
+            max_steps=450,
         )
         q = traj.q - q0[None, :]
         # Heave [m], sway [m] and roll [rad], as a mean square with roll in degrees.

@@ -42,7 +42,10 @@ EXPENSIVE = {
     "tune_dp": (tune_dp, ["tune", "evaluate", "make_batch"]),
     "tune_crane": (tune_crane, ["tune", "evaluate", "make_crane_batch"]),
     "monte_carlo": (monte_carlo, ["run_study", "run_monte_carlo", "cluster_client"]),
-    "identify": (identify, ["simulate_experiment", "identify", "truth_parameters"]),
+    "identify": (
+        identify,
+        ["reference_scenario", "simulate_experiment", "identify", "truth_parameters"],
+    ),
 }
 EXPENSIVE_SHARED = [
     (scenarios, ["make_batch", "quasi_static_load_model"]),
@@ -99,6 +102,13 @@ class Paths:
         (self.foreign / "notes.txt").write_text("mine\n")
         self.bad_csv = root / "bad.csv"
         self.bad_csv.write_text("time,north\n0,0\n")
+        self.bad_nc = root / "bad.nc"
+        self.bad_nc.write_text("not a NetCDF file\n")
+        self.header_only = root / "header-only.csv"
+        self.header_only.write_text(",".join(identify.COLUMNS) + "\n")
+        self.huge_csv = root / "huge.csv"  # sparse: no disk taken
+        with self.huge_csv.open("wb") as f:
+            f.truncate(identify.MAX_DATA_BYTES + 1)
         self.not_json = root / "not-json.json"
         self.not_json.write_text("{not json")
         self.binary = root / "binary.json"
@@ -136,6 +146,8 @@ CASES = [
     ("tune_dp", lambda p: ["--learning-rate", "0"], "--learning-rate"),
     ("tune_dp", lambda p: ["--learning-rate", "nan"], "--learning-rate"),
     ("tune_dp", lambda p: ["--learning-rate", "100"], "--learning-rate"),
+    ("tune_dp", lambda p: ["--learning-rate", "1e-300"], "--learning-rate"),
+    ("tune_dp", lambda p: ["--learning-rate", "9e-7"], "[1e-06, 1]"),
     ("tune_dp", lambda p: ["--payload-mass", "-1"], "--payload-mass"),
     ("tune_dp", lambda p: ["--payload-mass", "inf"], "--payload-mass"),
     ("tune_dp", lambda p: ["--payload-mass", "1e9"], "--payload-mass"),
@@ -185,6 +197,7 @@ CASES = [
     ("tune_crane", lambda p: ["--horizon", "86400"], "--horizon"),
     ("tune_crane", lambda p: ["--iterations", "0"], "--iterations"),
     ("tune_crane", lambda p: ["--learning-rate", "-1"], "--learning-rate"),
+    ("tune_crane", lambda p: ["--learning-rate", "1e-300"], "--learning-rate"),
     ("tune_crane", lambda p: ["--seeds", "4294967296"], "--seeds"),
     ("tune_crane", lambda p: ["--heldout-seeds", "1"], "--heldout-seeds"),
     ("tune_crane", lambda p: ["--payload-mass", "nan"], "--payload-mass"),
@@ -210,6 +223,10 @@ CASES = [
     ("monte_carlo", lambda p: ["--scenario", "lowering", "--depth", "1000"], "--depth"),
     ("monte_carlo", lambda p: ["--scenario", "lowering", "--speed", "0"], "--speed"),
     ("monte_carlo", lambda p: ["--scenario", "lowering", "--speed", "5"], "--speed"),
+    ("monte_carlo", lambda p: ["--scenario", "lowering", "--depth", "1e-300"], "--depth"),
+    ("monte_carlo", lambda p: ["--scenario", "lowering", "--depth", "0.5"], "[1, 250] m"),
+    ("monte_carlo", lambda p: ["--scenario", "lowering", "--speed", "1e-300"], "--speed"),
+    ("monte_carlo", lambda p: ["--scenario", "lowering", "--speed", "0.005"], "[0.01, "),
     (
         "monte_carlo",
         lambda p: ["--scenario", "lowering", "--depth", "100", "--horizon", "60", "--settle", "0"],
@@ -236,6 +253,9 @@ CASES = [
     ("monte_carlo", lambda p: ["--max-roll", "0"], "--max-roll"),
     ("monte_carlo", lambda p: ["--max-tension", "inf"], "--max-tension"),
     ("monte_carlo", lambda p: ["--max-footprint", "-2"], "--max-footprint"),
+    ("monte_carlo", lambda p: ["--max-roll", "1e-300"], "[0.01, 90] deg"),
+    ("monte_carlo", lambda p: ["--max-tension", "0.5"], "[1, 100000] kN"),
+    ("monte_carlo", lambda p: ["--max-footprint", "1e-300"], "[0.01, 1000] m"),
     ("monte_carlo", lambda p: ["--seeds", "1", "1"], "--seeds"),
     ("monte_carlo", lambda p: ["--seeds", "-1"], "--seeds"),
     ("monte_carlo", lambda p: ["--payload-mass", "-5"], "--payload-mass"),
@@ -263,6 +283,9 @@ CASES = [
     ("identify", lambda p: ["--data", str(p.folder)], "--data"),
     ("identify", lambda p: ["--data", str(p.missing)], "--data"),
     ("identify", lambda p: ["--data", str(p.bad_csv)], "--data"),
+    ("identify", lambda p: ["--data", str(p.bad_nc)], "is not a NetCDF file"),
+    ("identify", lambda p: ["--data", str(p.header_only)], "no rows"),
+    ("identify", lambda p: ["--data", str(p.huge_csv)], "at most 256 MiB"),
     ("identify", lambda p: ["--save-data", str(p.folder)], "--save-data"),
     ("identify", lambda p: ["--save-data", str(p.root / "test.txt")], "--save-data"),
     ("identify", lambda p: ["--save-data", str(p.file / "test.csv")], "--save-data"),
@@ -292,6 +315,7 @@ class _Shown:
         "FOREIGN",
         "CSV",
     )
+    bad_nc, header_only, huge_csv = "NC", "HEADER", "HUGE"
     root, not_json, binary, study = pathlib.Path("TMP"), "NOTJSON", "BINARY", "STUDY"
 
     def gains(self, name, **changes):
@@ -455,7 +479,7 @@ def test_an_interrupt_is_exit_130_and_a_bug_keeps_its_traceback(tmp_path, monkey
     monkeypatch.setattr(tune_dp, "tune", interrupted)
     argv = ["--out", str(tmp_path / "dp.json")]
     assert run_command("tune_dp", tune_dp.main, argv) == EXIT_INTERRUPTED
-    assert capsys.readouterr().err == "tune_dp: interrupted\n"
+    assert capsys.readouterr().err == "tune_dp: interrupted (SIGINT)\n"
 
     def bug(*args, **kwargs):
         raise ZeroDivisionError("a bug")
@@ -487,7 +511,7 @@ def _fake_study(client, grid, config, store=None, resume=False, **_):
         "reason": np.full(n, "", dtype=object),
     }
     for i in range(n):
-        store.write({"index": i, **{k: np.asarray(v[i]).item() for k, v in stats.items()}})
+        store.write({"index": i, **{k: np.asarray(v[i]).item() for k, v in stats.items()}}, config)
     info = {
         "members": n,
         "computed": n,
@@ -519,8 +543,8 @@ def test_monte_carlo_lists_exactly_the_files_it_leaves(tmp_path, monkeypatch, ca
     monkeypatch.setattr(monte_carlo, "worker_count", lambda client: 1)
     out = tmp_path / "mc"
     argv = ["--seeds", "0", "1", "--hs", "1", "--tp", "8", "--relative", "0", "--out", str(out)]
-    for _ in range(2):  # the second run replaces the first one's folder
-        assert run_command("monte_carlo", monte_carlo.main, argv) == 0
+    for again in ([], ["--overwrite"]):  # the second run replaces the first one's folder
+        assert run_command("monte_carlo", monte_carlo.main, [*argv, *again]) == 0
         printed = capsys.readouterr().out.splitlines()[-1]
         assert printed.startswith("wrote ")
         files, members = printed.removeprefix("wrote ").split("; ")
@@ -564,8 +588,8 @@ def test_python_dash_m_stays_an_alias_of_the_vesselsim_command():
     """`python -m tuning.monte_carlo` and `vesselsim monte-carlo` refuse the same bad
     option with the same one line (each under its own name), exit 2."""
     runs = {
-        "monte_carlo": [sys.executable, "-m", "tuning.monte_carlo", "--hs", "-1"],
-        "vesselsim": [sys.executable, "-m", "vesselsim", "monte-carlo", "--hs", "-1"],
+        "python -m tuning.monte_carlo": [sys.executable, "-m", "tuning.monte_carlo", "--hs", "-1"],
+        "vesselsim monte-carlo": [sys.executable, "-m", "vesselsim", "monte-carlo", "--hs", "-1"],
     }
     lines = {}
     for prog, argv in runs.items():
@@ -574,7 +598,7 @@ def test_python_dash_m_stays_an_alias_of_the_vesselsim_command():
         assert done.stderr.count("\n") == 1, done.stderr
         lines[prog] = done.stderr.strip()
     message = "error: --hs must be finite and in [0, 30] m, got -1.0"
-    assert lines == {prog: f"{prog}: {message}" for prog in runs}
+    assert lines == {prog: f"{prog}: {message}" for prog in runs}  # each as typed
 
 
 def test_the_parsers_numbers_are_the_modules():
@@ -604,19 +628,26 @@ def test_the_parsers_numbers_are_the_modules():
         "max_fixed_steps": tune_ahc.MAX_FIXED_STEPS,
         "power_weight": tune_ahc.AHCWeights().power,
         "power_weight_max": tune_ahc.POWER_WEIGHT_MAX,
+        "hs_min": tune_ahc.HS_MIN,
     }
     assert commands.IDENTIFY == {
         "columns": identify.COLUMNS,
         "groups": identify.GROUPS,
         "duration": identify.DURATION_RANGE,
+        "max_data_bytes": identify.MAX_DATA_BYTES,
     }
     assert commands.MONTE_CARLO == {
         "chunk": monte_carlo.CHUNK,
         "chunk_max": monte_carlo.CHUNK_MAX,
+        "roll_limit_min": monte_carlo.ROLL_LIMIT_MIN,
         "roll_limit_max": monte_carlo.ROLL_LIMIT_MAX,
+        "tension_limit_min": monte_carlo.TENSION_LIMIT_MIN,
         "tension_limit_max": monte_carlo.TENSION_LIMIT_MAX,
+        "footprint_limit_min": monte_carlo.FOOTPRINT_LIMIT_MIN,
         "footprint_limit_max": monte_carlo.FOOTPRINT_LIMIT_MAX,
+        "depth_min": monte_carlo.DEPTH_MIN,
         "depth_max": monte_carlo.DEPTH_MAX,
+        "speed_min": monte_carlo.SPEED_MIN,
         "scenarios": members.SCENARIOS,
     }
     assert slurm.build_parser().parse_args([]).walltime == slurm.WALLTIME

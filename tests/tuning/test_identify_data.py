@@ -54,6 +54,28 @@ def test_wrong_columns_and_units_are_refused(tmp_path):
         load_measurements(tmp_path / "none.csv")
 
 
+def test_unreadable_and_oversized_files_are_refused_in_one_line(tmp_path, monkeypatch):
+    import tuning.identify as identify
+
+    (tmp_path / "bad.nc").write_text("not a NetCDF file")
+    (tmp_path / "header.csv").write_text(",".join(COLUMNS) + "\n")
+    (tmp_path / "binary.csv").write_bytes(b"\xff\xfe\x00\x81")
+    (tmp_path / "wide.csv").write_text("t_s" + ",x" * 3000 + "\n")
+    for name, message in [
+        ("bad.nc", "is not a NetCDF file xarray can read"),
+        ("header.csv", "no rows of values after the header"),
+        ("binary.csv", "is not a CSV file"),
+        ("wide.csv", "header line is longer than"),
+    ]:
+        with pytest.raises(ValueError, match=message) as err:
+            load_measurements(tmp_path / name)
+        assert "\n" not in str(err.value) and str(tmp_path / name) in str(err.value)
+    save_measurements(_data(), tmp_path / "good.csv")
+    monkeypatch.setattr(identify, "MAX_DATA_BYTES", 1000)
+    with pytest.raises(ValueError, match="MiB; a measurement file is at most"):
+        load_measurements(tmp_path / "good.csv")
+
+
 def _heading_in_radians_wrapped(d):
     """A heading that wraps at ±180° between samples (not unwrapped)."""
     heading = np.where(np.arange(d.t.shape[0]) % 2, 179.0, -179.0)

@@ -109,7 +109,7 @@ def test_a_killed_worker_loses_no_member(client, reference, tmp_path):
     store = MemberStore(tmp_path)
     stats, info = run_study(client, GRID, CONFIG, store, progress=False, on_record=kill_the_first)
     assert sorted(seen) == list(range(len(GRID["seed"])))  # each member once
-    assert sorted(store.finished(GRID)) == list(range(len(GRID["seed"])))
+    assert sorted(store.finished(GRID, CONFIG)) == list(range(len(GRID["seed"])))
     assert _csv(stats, info, tmp_path / "out") == expected
     deadline = time.time() + 60  # the nanny brings the killed worker back
     while worker_count(client) < 2 and time.time() < deadline:
@@ -129,7 +129,7 @@ def test_an_interrupted_study_resumes_without_computing_a_member_twice(client, r
     store = MemberStore(tmp_path)
     with pytest.raises(KeyboardInterrupt):
         run_study(client, GRID, CONFIG, store, progress=False, on_record=interrupt)
-    kept = {i: store.path(i).stat().st_mtime_ns for i in store.finished(GRID)}
+    kept = {i: store.path(i).stat().st_mtime_ns for i in store.finished(GRID, CONFIG)}
     assert sorted(kept) == sorted(first)
     second = []
     store.check_resumable("--resume", GRID, CONFIG)

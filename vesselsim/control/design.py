@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..json_files import dumps, read_json
 from ..system import DPController
 from .crane import (
     DEFAULT_CRANE_INTEGRAL_RATIO,
@@ -132,7 +133,8 @@ def _check_limits(
 
 def _write(path, fmt: str, fields: dict, design, header: dict, info) -> pathlib.Path:
     """The gains file at `path`, written through a temporary file and one rename: a failed
-    or interrupted write leaves no partial file."""
+    or interrupted write leaves no partial file. Strict JSON (`json_files.dumps`): a NaN
+    in `info`, such as a rejected tuning step's cost, is written as null."""
     from ..user_input import write_file_atomically
 
     doc = {
@@ -142,7 +144,7 @@ def _write(path, fmt: str, fields: dict, design, header: dict, info) -> pathlib.
         **{name: np.asarray(getattr(design, name)).tolist() for name in fields},
         "info": info or {},
     }
-    return write_file_atomically(pathlib.Path(path), json.dumps(doc, indent=2) + "\n")
+    return write_file_atomically(pathlib.Path(path), dumps(doc))
 
 
 def _is_number(x) -> bool:
@@ -168,15 +170,8 @@ def _field_values(doc: dict, name: str, meaning: str, size: int, what: str, path
 def _read(path, what: str, fmt: str, fields: dict, header: tuple = ()) -> dict:
     """The JSON document of a gains file, its format, keys and field types checked; each
     field as a float array. header: the keys of this format beyond `_HEADER_KEYS`."""
-    from ..user_input import input_file
-
-    path = input_file(what, path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ValueError(f"{what} {str(path)!r} is not JSON (not UTF-8 text)") from None
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{what} {str(path)!r} is not JSON: {err}") from None
+    # Bounded in size and depth: a deeply nested file would end in a RecursionError.
+    doc = read_json(what, path)
     if not isinstance(doc, dict) or doc.get("format") != fmt:
         raise ValueError(f'{what} {str(path)!r} must have "format": "{fmt}"')
     known = [*_HEADER_KEYS[:1], *header, *_HEADER_KEYS[1:], *fields]

@@ -24,7 +24,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ..constants import GRAVITY
 from ..validation import check_finite, check_nonnegative, is_concrete
-from .spectrum import check_jonswap_parameters, jonswap_shape
+from .spectrum import check_jonswap_parameters, jonswap_shape, jonswap_shape_numpy
 
 #: Default frequency range of the discretised spectrum [rad/s] (MODEL.md §12).
 OMEGA_MIN = 2.0 * np.pi / 15.0
@@ -271,8 +271,10 @@ BAND_ENERGY_LIMIT = 0.05
 
 
 def steepness(hs: float, tp: float, g: float = GRAVITY) -> float:
-    """The sea's significant steepness S_p = 2π Hs / (g Tp²) [-] (DNV-RP-C205 §3.5.5.4)."""
-    return 2.0 * np.pi * float(hs) / (g * float(tp) ** 2)
+    """The sea's significant steepness S_p = 2π Hs / (g Tp²) [-] (DNV-RP-C205 §3.5.5.4);
+    inf where it overflows (Tp below about 1e-154 s), never an OverflowError."""
+    with np.errstate(over="ignore", under="ignore", divide="ignore"):
+        return float(2.0 * np.pi * float(hs) / (g * np.float64(tp) ** 2))
 
 
 def steepness_limit(tp: float) -> float:
@@ -281,21 +283,33 @@ def steepness_limit(tp: float) -> float:
     return float(np.interp(tp, [8.0, 15.0], [1.0 / 15.0, 1.0 / 25.0]))
 
 
+#: The grid of `energy_outside_band` in ω/ωp: the JONSWAP spectrum outside it holds less
+#: than 1e-6 of m₀ (below, exp(−1.25 (ωp/ω)⁴) vanishes; above, the ω⁻⁵ tail).
+_BAND_GRID = (1e-3, 4.0, 400.0)
+
+
 def energy_outside_band(
     tp: float, gamma: float, omega_min: float = OMEGA_MIN, omega_max: float = OMEGA_MAX
 ) -> float:
     """The share of a JONSWAP spectrum's energy m₀ = ∫₀^∞ S dω outside [omega_min,
-    omega_max] [rad/s] (independent of Hs): m₀ by the trapezoid rule on a grid fine around
-    the peak and geometric in the tail up to 400 ωp, the band's part on a grid of its own
-    (so that its edges are grid points)."""
-    wp = 2.0 * np.pi / float(tp)
-    omega = np.concatenate(
-        [np.linspace(1e-3 * wp, 4.0 * wp, 8000), np.geomspace(4.0 * wp, 400.0 * wp, 4000)[1:]]
-    )
-    total = np.trapezoid(np.asarray(jonswap_shape(omega, tp, gamma)), omega)
-    band = np.geomspace(omega_min, omega_max, 8000)
-    inside = np.trapezoid(np.asarray(jonswap_shape(band, tp, gamma)), band)
-    return float(max(1.0 - inside / total, 0.0))
+    omega_max] [rad/s] (independent of Hs), in [0, 1]: m₀ by the trapezoid rule on a grid
+    of ω/ωp fine around the peak and geometric in the tail up to 400, the band's part on a
+    grid of its own (so that its edges are grid points). In ω/ωp the share does not depend
+    on ωp (S dω scales as a whole), so every positive finite Tp gives a finite share; the
+    band's edges are clipped to the grid's range. NumPy throughout: it runs among a
+    command's first checks, which compile nothing."""
+    low, knee, high = _BAND_GRID
+    x = np.concatenate([np.linspace(low, knee, 8000), np.geomspace(knee, high, 4000)[1:]])
+    # Tp = 2π puts ωp at 1 rad/s, so that ω is ω/ωp.
+    total = np.trapezoid(jonswap_shape_numpy(x, 2.0 * np.pi, gamma), x)
+    with np.errstate(over="ignore", under="ignore"):
+        per_wp = np.float64(tp) / (2.0 * np.pi)  # 1/ωp [s/rad]
+        edges = np.clip(np.array([omega_min, omega_max], dtype=float) * per_wp, low, high)
+    if not edges[1] > edges[0]:
+        return 1.0
+    band = np.geomspace(edges[0], edges[1], 8000)
+    inside = np.trapezoid(jonswap_shape_numpy(band, 2.0 * np.pi, gamma), band)
+    return float(min(max(1.0 - inside / total, 0.0), 1.0))
 
 
 def sea_validity(

@@ -1,15 +1,15 @@
 """Files of a case-study run (MODEL.md §13): NetCDF time series, summary.json, report.md.
 
 `write_results` writes an output directory: `results.nc` (every saved signal, dims
-("case", "time", component)), `summary.json` (`CaseStudyResult.summary`), the figures of
-`studies.figures` and `report.md`. Frames: positions NED [m] (D positive down),
-velocities and the wind's load in body axes (x forward, y starboard, z down), the measured
-wind NED. Angles are radians in the files and degrees in the report and figures.
+("case", "time", component)), `summary.json` (`CaseStudyResult.summary`, strict JSON: a
+statistic without a value is null), the figures of `studies.figures` and `report.md`.
+Frames: positions NED [m] (D positive down), velocities and the wind's load in body axes
+(x forward, y starboard, z down), the measured wind NED. Angles are radians in the files
+and degrees in the report and figures.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import rms, wrap
-from ..user_input import replaced_folder, write_file_atomically
+from ..json_files import dumps
+from ..outputs import replaced_folder
+from ..user_input import write_file_atomically
 from . import figures
 from .case_study import ROLL_BAND
 
@@ -237,7 +239,8 @@ def _stack(result, cases, path, columns):
 
 
 def netcdf_attribute(value):
-    """A NetCDF-legal attribute value: str, float or int; containers as JSON strings."""
+    """A NetCDF-legal attribute value: str, float or int; containers as strict JSON
+    strings (`json_files.dumps`: NaN as null)."""
     if isinstance(value, bool | np.bool_):
         return int(value)
     if isinstance(value, int | np.integer):
@@ -248,20 +251,7 @@ def netcdf_attribute(value):
         return value
     if value is None:
         return "none"
-    return json.dumps(jsonable(value))
-
-
-def jsonable(value):
-    """Plain JSON types (NumPy scalars and arrays converted; NaN kept as JSON NaN)."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
+    return dumps(value, indent=None)
 
 
 def to_dataset(result):
@@ -342,7 +332,7 @@ def to_dataset(result):
         conventions=CONVENTIONS,
         references=references(result),
         angle_units="rad (radians) throughout this file",
-        summary_json=json.dumps(jsonable(result.summary)),
+        summary_json=dumps(result.summary, indent=None),
     )
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
@@ -355,7 +345,7 @@ def write_results(result, out_dir) -> dict[str, Path]:
     `out_dir`.
 
     Everything is written into a fresh temporary folder beside `out_dir`, which then
-    replaces `out_dir` as a whole (`vesselsim.user_input.replaced_folder`): the folder holds
+    replaces `out_dir` as a whole (`vesselsim.outputs.replaced_folder`): the folder holds
     exactly this run's files, never a mix with an earlier run's (a loaded case's figures
     beside an unloaded rerun, say), and an interruption or error leaves `out_dir` as it was.
     A folder holding files that no run wrote is refused (ValueError) before anything is
@@ -365,9 +355,7 @@ def write_results(result, out_dir) -> dict[str, Path]:
     out = Path(out_dir)
     with replaced_folder("out_dir", out) as tmp:
         to_dataset(result).to_netcdf(tmp / "results.nc", engine="h5netcdf")
-        (tmp / "summary.json").write_text(
-            json.dumps(jsonable(result.summary), indent=2) + "\n", encoding="utf-8"
-        )
+        (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
         paths = dict(figures.write_figures(result, tmp))
         paths["report"] = write_report(result, paths, tmp)
         paths["summary"] = tmp / "summary.json"

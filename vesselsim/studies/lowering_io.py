@@ -4,19 +4,24 @@ Frames and units: NED [m] (z down, the calm surface at z = 0: the payload's dept
 z), angles in radians in results.nc and degrees in the report, power W in the file and
 kW on the figures, tension N in the file and kN on the figures and in the summary. A run
 with a wind adds its speed and its load on the vessel (body axes) and the wind figure.
+summary.json and the JSON in results.nc are strict JSON (`vesselsim.json_files.dumps`): a
+statistic without a value is null, its reason in the summary's "notes", and the table and
+report show it as n/a.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import numpy as np
 
-from ..user_input import replaced_folder, write_file_atomically
+from ..json_files import dumps
+from ..outputs import replaced_folder
+from ..user_input import write_file_atomically
 from .figures import figure_wind, has_wind, pyplot
-from .io import format_value, jsonable, markdown_table, netcdf_attribute
+from .io import format_value, markdown_table, netcdf_attribute
+from .validity import operation_failed
 
 TITLE = "vesselsim lowering: a payload lowered through the splash zone by the crane's winch"
 CONVENTIONS = (
@@ -133,8 +138,8 @@ def to_dataset(result):
     attrs.update(
         title=TITLE,
         conventions=CONVENTIONS,
-        summary_json=json.dumps(jsonable(result.summary)),
-        plan_json=json.dumps(jsonable(result.info)),
+        summary_json=dumps(result.summary, indent=None),
+        plan_json=dumps(result.info, indent=None),
     )
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
@@ -246,12 +251,16 @@ def write_figures(result, out_dir) -> dict[str, Path]:
 # --- Summary table and report ---------------------------------------------------------------
 
 
+def value_text(value) -> str:
+    """A summary value as the table and report show it: n/a for a statistic without a
+    value (None: the summary's "notes" say why)."""
+    return "n/a" if value is None else format_value(value)
+
+
 def summary_rows(summary: dict) -> list[list[str]]:
     """[metric, value, unit] of every scalar entry of the summary."""
     return [
-        [k, format_value(v), unit_of(k)]
-        for k, v in summary.items()
-        if not isinstance(v, list | dict)
+        [k, value_text(v), unit_of(k)] for k, v in summary.items() if not isinstance(v, list | dict)
     ]
 
 
@@ -282,7 +291,7 @@ TABLE = (
 
 def format_table(summary: dict, keys=TABLE) -> str:
     """Plain-text table of the summary's `keys`: metric, value, unit, aligned."""
-    rows = [[k, format_value(summary[k]), unit_of(k)] for k in keys if k in summary]
+    rows = [[k, value_text(summary[k]), unit_of(k)] for k in keys if k in summary]
     width = [max(len(r[i]) for r in rows) for i in range(3)]
     return "\n".join(
         f"  {k.ljust(width[0])}  {v.rjust(width[1])}  {u}".rstrip() for k, v, u in rows
@@ -311,12 +320,13 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
         "",
         "Tensions are the wire's top element over the whole run; heave statistics over the "
         "hold window; the reached depth is the payload's mean depth over the last "
-        f"{min(30.0, info['duration_s'] - info['hold_start_s']):g} s. The slack line is "
+        f"{_depth_window(info):g} s. The slack line is "
         "10 % of the static weight in air of the payload and the wire out (DNV-RP-H103's "
         "slack-sling criterion: the minimum tension stays above it).",
         "",
         markdown_table(["metric", "value", "unit"], summary_rows(s)),
         "",
+        *_notes_lines(s.get("notes", {})),
         "## Figures",
         "",
     ]
@@ -324,7 +334,7 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
         if name in figure_paths:
             rel = Path(os.path.relpath(Path(figure_paths[name]), out)).as_posix()
             lines += [f"![{name}]({rel})", "", f"*{caption}.*", ""]
-    lines += ["## Range of validity", ""]
+    lines += ["## Range of validity", "", *_operation_lines(s.get("validity", []))]
     lines += [
         f"- {e['check']}: {'ok' if e['ok'] else '**outside**'}: {e['message']}."
         for e in s.get("validity", [])
@@ -333,18 +343,43 @@ def write_report(result, figure_paths: dict, out_dir) -> Path:
     return write_file_atomically(out / "report.md", "\n".join(lines))
 
 
+def _depth_window(info: dict) -> float:
+    """The span [s] of the reached depth's mean (`lowering.depth_window`; a result from
+    before it was recorded: the last 30 s of the hold)."""
+    return info.get("depth_window_s", min(30.0, info["duration_s"] - info["hold_start_s"]))
+
+
+def _notes_lines(notes: dict) -> list[str]:
+    """The report's lines on the statistics without a value (n/a) and why."""
+    if not notes:
+        return []
+    lines = ["Statistics without a value (n/a in the table, null in summary.json):", ""]
+    return lines + [f"- `{key}`: {why}." for key, why in notes.items()] + [""]
+
+
+def _operation_lines(entries: list[dict]) -> list[str]:
+    """The report's line where the lowering did not happen as asked (a failed
+    `validity.OPERATION_CHECKS` entry), else none."""
+    failed = [e["check"] for e in operation_failed(entries)]
+    if not failed:
+        return []
+    return [
+        f"**The lowering did not happen as asked** ({', '.join(failed)}): `vesselsim "
+        "lowering` exits 3. The run is written as it went.",
+        "",
+    ]
+
+
 def write_lowering(result, out_dir) -> dict[str, Path]:
     """Write `results.nc`, `summary.json`, the figures and `report.md` as the contents of
-    `out_dir`, replacing it as a whole (`vesselsim.user_input.replaced_folder`: the folder
+    `out_dir`, replacing it as a whole (`vesselsim.outputs.replaced_folder`: the folder
     then holds exactly this run's files, and an error leaves it as it was; a folder with
     files no run wrote is refused, ValueError). Returns name -> path: "results",
     "summary", "report" and the names of `FIGURES`."""
     out = Path(out_dir)
     with replaced_folder("out_dir", out) as tmp:
         to_dataset(result).to_netcdf(tmp / "results.nc", engine="h5netcdf")
-        (tmp / "summary.json").write_text(
-            json.dumps(jsonable(result.summary), indent=2) + "\n", encoding="utf-8"
-        )
+        (tmp / "summary.json").write_text(dumps(result.summary), encoding="utf-8")
         paths = dict(write_figures(result, tmp))
         paths["report"] = write_report(result, paths, tmp)
         paths["summary"] = tmp / "summary.json"
