@@ -182,6 +182,9 @@ def test_a_bug_keeps_its_traceback(monkeypatch):
         ui.run_command("vesselsim", cli.main, ["case-study", "--duration", "20"])
 
 
+# A minute of compile before the solve it interrupts: the default run signals a compiled
+# XLA loop instead (tests/test_signals.py), the same path of the watcher.
+@pytest.mark.slow
 def test_sigint_during_a_slow_solve_ends_the_process_within_5_s(tmp_path):
     """The Hs 30 m run (forced past the steepness check) crawls; SIGINT while its compiled
     solve runs must still end the process at once, with exit 130 and no partial files."""

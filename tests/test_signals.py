@@ -160,3 +160,38 @@ def test_a_signal_during_the_commit_waits_for_it(signum, tmp_path):
     assert (out / "results.nc").read_bytes() == b"the new run"
     assert outputs.written_files(out) == ["results.nc"]
     assert _beside(out) == []
+
+
+_LONG_SOLVE = """
+    import pathlib, sys
+    from vesselsim import user_input as ui
+
+    marker = pathlib.Path(sys.argv[1])
+
+    def main(argv):
+        import jax
+        import jax.numpy as jnp
+
+        # A compiled loop of minutes: the main thread stays inside XLA, where Python's own
+        # signal handlers cannot run until it returns.
+        f = jax.jit(lambda n: jax.lax.fori_loop(0, n, lambda i, x: jnp.sin(x) + 1.0, 0.0))
+        f(10).block_until_ready()
+        marker.touch()
+        f(10**11).block_until_ready()
+        return 0
+
+    sys.exit(ui.run_command("vesselsim solve", main, [], interrupt=True))
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_inside_a_compiled_solve_ends_it_at_once(signum, tmp_path):
+    script = tmp_path / "solve.py"
+    script.write_text(textwrap.dedent(_LONG_SOLVE))
+    marker = tmp_path / "solving"
+    tick = time.monotonic()
+    code, err = _signalled([sys.executable, str(script), str(marker)], signum, 0.5, tmp_path,
+                           marker=marker)  # fmt: skip
+    assert code == CODES[signum], err
+    assert err == f"vesselsim solve: interrupted ({signum.name})\n"
+    assert time.monotonic() - tick < 30.0  # the loop alone runs for minutes
