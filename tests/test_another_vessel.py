@@ -293,6 +293,10 @@ def test_case_study_files_name_four_thrusters_and_two_joints(case_study):
     figures.pyplot().close(fig)
 
 
+# The DP runs and the lowering each compile a program of their own for this vessel (half a
+# minute to a minute each); its case study above keeps the default run's check that a
+# vessel other than the paper's runs end to end, so these run with the slow checks.
+@pytest.mark.slow
 def test_station_keeping_of_another_vessel():
     from vesselsim.studies import dp_runs, figures
 
@@ -307,6 +311,7 @@ def test_station_keeping_of_another_vessel():
     figures.pyplot().close(fig)
 
 
+@pytest.mark.slow
 def test_lowering_of_another_vessel(tmp_path):
     import json
 
