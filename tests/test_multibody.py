@@ -33,6 +33,13 @@ SUBJECTS = {
     "telescopic_crane": telescopic_crane,
     "six_joint_arm": six_joint_arm,
 }
+#: The subjects of each oracle comparison: the six-joint arm, whose every comparison
+#: compiles its own longer chain, runs with the slow checks.
+NAMES = [
+    "reference_crane",
+    "telescopic_crane",
+    pytest.param("six_joint_arm", marks=pytest.mark.slow),
+]
 
 
 def random_state(rng, mb):
@@ -74,7 +81,7 @@ def recursive_momentum_rate(mb, q, omega, added_mass):
     return multibody.newton_euler_momentum_rate(chain_at(mb, q), omega, added_mass)
 
 
-@pytest.mark.parametrize("name", SUBJECTS)
+@pytest.mark.parametrize("name", NAMES)
 def test_mass_matrix_matches_pinocchio_crba(name):
     """B(q) by the composite-rigid-body algorithm, against Pinocchio and Σ Jᵀ M J."""
     mb = SUBJECTS[name]()
@@ -89,7 +96,7 @@ def test_mass_matrix_matches_pinocchio_crba(name):
         assert rel_err(b, reference(mb, q)) <= 1e-12
 
 
-@pytest.mark.parametrize("name", SUBJECTS)
+@pytest.mark.parametrize("name", NAMES)
 def test_quasi_acceleration_matches_pinocchio_aba(name):
     mb = SUBJECTS[name]()
     model = pinocchio_model(mb)
@@ -104,7 +111,7 @@ def test_quasi_acceleration_matches_pinocchio_aba(name):
         assert rel_err(accel(mb, q, omega, zero), aba(model, q, omega, zero)) <= 1e-9
 
 
-@pytest.mark.parametrize("name", SUBJECTS)
+@pytest.mark.parametrize("name", NAMES)
 def test_momentum_rate_matches_pinocchio_and_autodiff(name):
     """The Newton–Euler f_p against Pinocchio (Ḃ ω − nle) and against the autodiff form of
     MODEL.md §4 on the Jacobian-built B, with and without added mass."""
@@ -123,7 +130,7 @@ def test_momentum_rate_matches_pinocchio_and_autodiff(name):
         assert rel_err(f_p, reference(mb, q, omega, added)) <= 1e-12
 
 
-@pytest.mark.parametrize("name", SUBJECTS)
+@pytest.mark.parametrize("name", NAMES)
 def test_crane_model_matches_pinocchio_rnea_and_autodiff(name):
     """B_c, C_c ω_c and g_c of the vessel-fixed chain: C_c ω_c + g_c is the fixed-base RNEA
     with gravity (zero joint accelerations), g_c its gravity part, B_c its CRBA."""
@@ -144,7 +151,7 @@ def test_crane_model_matches_pinocchio_rnea_and_autodiff(name):
         assert rel_err(g_c, g_ref) <= 1e-12
 
 
-@pytest.mark.parametrize("name", SUBJECTS)
+@pytest.mark.parametrize("name", NAMES)
 def test_chain_point_jacobians_match_point_jacobian(name):
     """The vectorised port Jacobians of the chain against the per-link loop."""
     mb = SUBJECTS[name]()

@@ -28,6 +28,12 @@ CONFIG = StudyConfig(SCENARIO, horizon=30.0, settle=10.0)
 GRID = sea_grid(seeds=(0, 1, 2), hs=(1.0, 2.0), tp=(8.0,), relative_deg=(0.0, 90.0))
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
+# Two worker processes compiling beside the test run: minutes of CPU on a two-core machine.
+# The default run keeps a study on a local Dask cluster through notebooks/04_monte_carlo
+# and the study folder's resume, overwrite and member checks (tests/tuning/
+# test_study_folders.py); these run with the slow checks.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def cache():
