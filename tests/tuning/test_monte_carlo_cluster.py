@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from tuning.cluster import cluster_client, worker_count
-from tuning.members import STATS, StudyConfig, solve_members
+from tuning.members import GRID_COLUMNS, STATS, StudyConfig, solve_members
 from tuning.monte_carlo import run_study, sea_grid, write_results
 from tuning.study_store import MemberStore
 from vesselsim.reference import reference_scenario
@@ -92,10 +92,7 @@ def test_every_member_solves_once_on_the_cluster(reference):
 @pytest.mark.slow  # a compile of the solve in this process besides the workers' (~1 min)
 def test_the_cluster_matches_this_process(reference):
     stats = reference[0]
-    rows = [
-        dict(index=i, **{c: GRID[c][i].item() for c in ("seed", "hs", "tp", "relative_deg")})
-        for i in (0, 5)
-    ]
+    rows = [dict(index=i, **{c: GRID[c][i].item() for c in GRID_COLUMNS}) for i in (0, 5)]
     # The same members solved here: equinox's checks raise here, not NaN as on the
     # workers, so the programs differ in their error paths only.
     for record in [r for row in rows for r in solve_members(CONFIG, [row])]:
